@@ -1,0 +1,60 @@
+# cdsim: every target creates or reuses its own virtual environment in .venv
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test lint quick reproduce bench bench-accuracy stress figures clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+## make demo: install, run the small disk sample end to end, analyse it, draw the figures
+demo: $(STAMP)
+	$(BIN)/cdsim run configs/small/demo.yaml -o runs/demo.h5 --force
+	$(BIN)/cdsim analyze runs/demo.h5 -o runs/demo-analysis
+	$(BIN)/cdsim figures runs/demo.h5 -o runs/demo-figures
+	@echo "demo done: runs/demo.h5, runs/demo-analysis/curves.csv, runs/demo-figures/"
+
+## make test: lint, format check, then the test suite
+test: $(STAMP)
+	$(BIN)/ruff check cdsim tests scripts
+	$(BIN)/ruff format --check cdsim tests scripts
+	$(BIN)/pytest
+
+lint: $(STAMP)
+	$(BIN)/ruff check cdsim tests scripts
+	$(BIN)/ruff format --check cdsim tests scripts
+
+## make quick: the small variants of S1 and S2, then their analysis and figures
+quick: $(STAMP)
+	$(BIN)/cdsim run configs/small/disks.yaml -o runs/small-disks.h5 --force
+	$(BIN)/cdsim run configs/small/pentagons.yaml -o runs/small-pentagons.h5 --force
+	$(BIN)/cdsim analyze runs/small-disks.h5
+	$(BIN)/cdsim analyze runs/small-pentagons.h5
+	$(BIN)/cdsim figures runs/small-pentagons.h5 runs/small-disks.h5 -o runs/small-figures
+
+## make reproduce: S1 and S2 at full size (hours), then analysis and figures; resumable
+reproduce: $(STAMP)
+	test -f runs/pentagons.h5 && $(BIN)/cdsim run configs/pentagons.yaml --resume || $(BIN)/cdsim run configs/pentagons.yaml
+	test -f runs/disks.h5 && $(BIN)/cdsim run configs/disks.yaml --resume || $(BIN)/cdsim run configs/disks.yaml
+	$(BIN)/cdsim analyze runs/pentagons.h5
+	$(BIN)/cdsim analyze runs/disks.h5
+	$(BIN)/cdsim figures runs/pentagons.h5 runs/disks.h5 -o runs/figures
+
+bench: $(STAMP)
+	$(BIN)/python scripts/bench_engine.py
+
+bench-accuracy: $(STAMP)
+	$(BIN)/python scripts/bench_accuracy.py
+
+stress: $(STAMP)
+	$(BIN)/python scripts/stress_stability.py
+
+clean:
+	rm -rf $(VENV) runs *.egg-info
