@@ -1,0 +1,259 @@
+"""Model (what never changes) and Data (what each step changes).
+
+Contract, as in MuJoCo's Model/Data split:
+
+- :class:`Model` holds the static scene: body shapes, sizes, masses and
+  inertias, wall normals and drive modes, friction, gravity and solver
+  parameters, plus the flags the step uses to skip work a scene does not need
+  (``has_polygons``, ``has_disks``, ``has_friction``, ``has_gravity``).
+- :class:`Data` holds the per-step state as flat arrays named
+  ``<entity>_<attribute>``: body positions, angles and velocities, wall
+  positions, velocities and imposed forces, the contacts of the last step with
+  their impulses (used to warm-start the next), the Verlet candidate lists and
+  the counters of the last solve.
+
+Walls are infinite straight lines; grains stay on the side their normal points
+to. A wall is fixed (mode 0), moves at an imposed velocity (mode 1) or carries
+an imposed force along its normal (mode 2) and then moves along its normal
+only, with mass ``wall_mass``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .contacts import ContactBuffer
+from .shapes import SHAPE_DISK, SHAPE_POLYGON, body_area, body_inertia
+
+WALL_FIXED = 0
+WALL_VELOCITY = 1
+WALL_FORCE = 2
+
+NORM_QUAD = 0
+NORM_MAX = 1
+NORM_NAMES = ("quad", "max")
+
+
+@dataclass(frozen=True)
+class Model:
+    """Static scene data; arrays are never written after construction."""
+
+    n_bodies: int
+    n_walls: int
+    body_shape: np.ndarray  # (n,) int8: 0 disk, 1 polygon
+    body_sides: np.ndarray  # (n,) int32: 0 for disks
+    body_radius: np.ndarray  # (n,) m, circumscribed radius
+    body_mass: np.ndarray  # (n,) kg (unit thickness)
+    body_inertia: np.ndarray  # (n,) kg m^2
+    body_inv_mass: np.ndarray  # (n,) 1/kg
+    body_inv_inertia: np.ndarray  # (n,) 1/(kg m^2)
+    disk_index: np.ndarray  # (nd,) int64 indices of disks
+    polygon_index: np.ndarray  # (np,) int64 indices of polygons
+    wall_name: tuple[str, ...]
+    wall_nx: np.ndarray  # (nw,) unit normal, towards the grains
+    wall_ny: np.ndarray
+    wall_mode: np.ndarray  # (nw,) int8: WALL_FIXED, WALL_VELOCITY, WALL_FORCE
+    wall_inv_mass: np.ndarray  # (nw,) 1/kg, 0 unless mode is WALL_FORCE
+    density: float  # kg/m^3
+    mu_grain: float  # grain-grain friction coefficient
+    mu_wall: float  # grain-wall friction coefficient
+    gravity: tuple[float, float]  # m/s^2
+    dt: float  # s
+    theta: float  # theta-method parameter in [0.5, 1]
+    tolerance: float  # NLGS relative tolerance
+    max_iterations: int  # NLGS iteration cap per step
+    norm: int  # NORM_QUAD or NORM_MAX
+    alert: float  # m: contact points with a predicted gap below it enter the solve
+    skin: float  # m: Verlet skin of the candidate lists
+
+    @property
+    def has_polygons(self) -> bool:
+        return self.polygon_index.size > 0
+
+    @property
+    def has_disks(self) -> bool:
+        return self.disk_index.size > 0
+
+    @property
+    def has_friction(self) -> bool:
+        return self.mu_grain > 0.0 or self.mu_wall > 0.0
+
+    @property
+    def has_gravity(self) -> bool:
+        return self.gravity[0] != 0.0 or self.gravity[1] != 0.0
+
+
+@dataclass
+class Data:
+    """Per-step state (struct of arrays)."""
+
+    time: float
+    step: int
+    body_x: np.ndarray  # (n,) m
+    body_y: np.ndarray
+    body_angle: np.ndarray  # (n,) rad
+    body_vx: np.ndarray  # (n,) m/s
+    body_vy: np.ndarray
+    body_omega: np.ndarray  # (n,) rad/s
+    wall_px: np.ndarray  # (nw,) m, a point of the wall line
+    wall_py: np.ndarray
+    wall_vx: np.ndarray  # (nw,) m/s
+    wall_vy: np.ndarray
+    wall_force: np.ndarray  # (nw,) N along the normal (mode WALL_FORCE)
+    contacts: ContactBuffer = field(default_factory=lambda: ContactBuffer(1024))
+    contact_key: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    contact_rn: np.ndarray = field(default_factory=lambda: np.zeros(0))  # N s, normal impulse
+    contact_rt: np.ndarray = field(default_factory=lambda: np.zeros(0))  # N s, tangential impulse
+    wall_reaction: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # N, on grains
+    iterations: int = 0
+    residual: float = 0.0
+    converged: bool = True
+    # Verlet candidate lists (built on the predicted configuration)
+    pairs_dd: np.ndarray = field(default_factory=lambda: np.zeros((2, 0), np.int32))
+    pairs_pp: np.ndarray = field(default_factory=lambda: np.zeros((2, 0), np.int32))
+    pairs_pd: np.ndarray = field(default_factory=lambda: np.zeros((2, 0), np.int32))
+    list_x: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    list_y: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    list_margin: float = 0.0
+    list_valid: bool = False
+    list_builds: int = 0
+    scratch: object = None  # solver scratch arrays (not state; never saved)
+
+
+def make_model(
+    *,
+    shape: np.ndarray,
+    sides: np.ndarray,
+    diameter: np.ndarray,
+    density: float,
+    wall_name: tuple[str, ...] = (),
+    wall_normal: np.ndarray | None = None,
+    wall_mode: np.ndarray | None = None,
+    wall_mass: np.ndarray | None = None,
+    mu_grain: float = 0.4,
+    mu_wall: float = 0.0,
+    gravity: tuple[float, float] = (0.0, 0.0),
+    dt: float = 1e-3,
+    theta: float = 0.5,
+    tolerance: float = 1.666e-4,
+    max_iterations: int = 10000,
+    norm: str = "quad",
+    alert: float | None = None,
+    skin: float | None = None,
+) -> Model:
+    """Build a Model from per-body shape codes, side counts and circumscribed diameters.
+
+    Mass = density x area (unit thickness), inertia from :mod:`cdsim.shapes`.
+    Default alert distance: 0.1 x the smallest radius; default Verlet skin:
+    0.5 x the smallest radius.
+    """
+    shape = np.ascontiguousarray(shape, dtype=np.int8)
+    sides = np.ascontiguousarray(sides, dtype=np.int32)
+    radius = 0.5 * np.ascontiguousarray(diameter, dtype=np.float64)
+    n = shape.size
+    if not (sides.size == n and radius.size == n):
+        raise ValueError("shape, sides and diameter must have the same length")
+    area = np.array([body_area(int(s), int(k), float(r)) for s, k, r in zip(shape, sides, radius)])
+    mass = density * area
+    inertia = np.array(
+        [
+            body_inertia(int(s), int(k), float(m), float(r))
+            for s, k, m, r in zip(shape, sides, mass, radius)
+        ]
+    )
+    nw = len(wall_name)
+    if wall_normal is None:
+        wall_normal = np.zeros((0, 2))
+    wall_normal = np.asarray(wall_normal, dtype=np.float64).reshape(nw, 2)
+    lengths = np.hypot(wall_normal[:, 0], wall_normal[:, 1])
+    if nw and np.any(lengths <= 0):
+        raise ValueError("wall normals must be non-zero")
+    wall_normal = wall_normal / lengths[:, None] if nw else wall_normal
+    mode = np.zeros(nw, np.int8) if wall_mode is None else np.asarray(wall_mode, np.int8)
+    wmass = np.zeros(nw) if wall_mass is None else np.asarray(wall_mass, np.float64)
+    inv_wmass = np.where(
+        (mode == WALL_FORCE) & (wmass > 0), 1.0 / np.where(wmass > 0, wmass, 1.0), 0.0
+    )
+    rmin = float(radius.min()) if n else 1.0
+    return Model(
+        n_bodies=n,
+        n_walls=nw,
+        body_shape=shape,
+        body_sides=sides,
+        body_radius=radius,
+        body_mass=mass,
+        body_inertia=inertia,
+        body_inv_mass=1.0 / mass,
+        body_inv_inertia=1.0 / inertia,
+        disk_index=np.flatnonzero(shape == SHAPE_DISK).astype(np.int64),
+        polygon_index=np.flatnonzero(shape == SHAPE_POLYGON).astype(np.int64),
+        wall_name=tuple(wall_name),
+        wall_nx=np.ascontiguousarray(wall_normal[:, 0]),
+        wall_ny=np.ascontiguousarray(wall_normal[:, 1]),
+        wall_mode=mode,
+        wall_inv_mass=inv_wmass,
+        density=float(density),
+        mu_grain=float(mu_grain),
+        mu_wall=float(mu_wall),
+        gravity=(float(gravity[0]), float(gravity[1])),
+        dt=float(dt),
+        theta=float(theta),
+        tolerance=float(tolerance),
+        max_iterations=int(max_iterations),
+        norm=NORM_NAMES.index(norm),
+        alert=float(alert) if alert is not None else 0.1 * rmin,
+        skin=float(skin) if skin is not None else 0.5 * rmin,
+    )
+
+
+def make_data(
+    model: Model,
+    *,
+    x: np.ndarray,
+    y: np.ndarray,
+    angle: np.ndarray | None = None,
+    vx: np.ndarray | None = None,
+    vy: np.ndarray | None = None,
+    omega: np.ndarray | None = None,
+    wall_point: np.ndarray | None = None,
+    wall_velocity: np.ndarray | None = None,
+    wall_force: np.ndarray | None = None,
+) -> Data:
+    """Initial state; missing velocities and angles are zero."""
+    n, nw = model.n_bodies, model.n_walls
+
+    def arr(a, size=n):
+        return np.zeros(size) if a is None else np.array(a, dtype=np.float64).reshape(size)
+
+    wp = (
+        np.zeros((nw, 2))
+        if wall_point is None
+        else np.asarray(wall_point, np.float64).reshape(nw, 2)
+    )
+    wv = np.zeros((nw, 2)) if wall_velocity is None else np.asarray(wall_velocity, np.float64)
+    wv = wv.reshape(nw, 2).copy()
+    # a force-driven wall moves along its normal only
+    for w in range(nw):
+        if model.wall_mode[w] == WALL_FORCE:
+            s = wv[w, 0] * model.wall_nx[w] + wv[w, 1] * model.wall_ny[w]
+            wv[w] = (s * model.wall_nx[w], s * model.wall_ny[w])
+        elif model.wall_mode[w] == WALL_FIXED:
+            wv[w] = 0.0
+    return Data(
+        time=0.0,
+        step=0,
+        body_x=arr(x),
+        body_y=arr(y),
+        body_angle=arr(angle),
+        body_vx=arr(vx),
+        body_vy=arr(vy),
+        body_omega=arr(omega),
+        wall_px=np.ascontiguousarray(wp[:, 0]),
+        wall_py=np.ascontiguousarray(wp[:, 1]),
+        wall_vx=np.ascontiguousarray(wv[:, 0]),
+        wall_vy=np.ascontiguousarray(wv[:, 1]),
+        wall_force=arr(wall_force, nw),
+        wall_reaction=np.zeros((nw, 2)),
+    )

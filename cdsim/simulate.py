@@ -1,0 +1,314 @@
+"""One Moreau-Jean time step, as named stages.
+
+Contract: :func:`step` advances ``data`` by ``model.dt`` in place:
+
+1. :func:`free_velocity`: v_free = v + h M^-1 f_ext (gravity only when the
+   scene has it; imposed wall forces on force-driven walls);
+2. :func:`predict`: x_m = x + (1 - theta) h v (bodies and walls);
+3. :func:`detect`: Verlet candidate lists refreshed when needed, narrow phase
+   on x_m (disk kernels only for disks, polygon kernels only for polygons);
+4. solve: prepare, warm start from the previous step's impulses matched by
+   contact key, NLGS (:mod:`cdsim.solver`), store impulses;
+5. :func:`integrate`: x+ = x_m + theta h v+.
+
+Afterwards ``data.contacts`` holds the contact points of the step (on x_m),
+``data.contact_rn``/``contact_rt`` their impulses (N s; force = impulse / h),
+``data.wall_reaction`` the force of each wall on the grains (N), and
+``data.iterations``/``data.residual``/``data.converged`` the solve's outcome.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from . import collide, partition, solver
+from .contacts import ContactBuffer, contact_keys
+from .model import WALL_FORCE, Data, Model
+
+
+@njit(cache=True)
+def _free_velocity(
+    vx, vy, gx, gy, h, wall_vx, wall_vy, wall_nx, wall_ny, wall_force, wall_inv_mass
+):
+    if gx != 0.0 or gy != 0.0:
+        for k in range(vx.size):
+            vx[k] += h * gx
+            vy[k] += h * gy
+    for w in range(wall_vx.size):
+        if wall_inv_mass[w] > 0.0:
+            ds = h * wall_force[w] * wall_inv_mass[w]
+            wall_vx[w] += ds * wall_nx[w]
+            wall_vy[w] += ds * wall_ny[w]
+
+
+@njit(cache=True)
+def _advance(x, y, a, vx, vy, om, c):
+    """x += c v (positions and angles)."""
+    for k in range(x.size):
+        x[k] += c * vx[k]
+        y[k] += c * vy[k]
+        a[k] += c * om[k]
+
+
+def free_velocity(model: Model, data: Data) -> None:
+    """v_free = v + h M^-1 f_ext (bodies: gravity; force-driven walls: their imposed force)."""
+    gx, gy = model.gravity
+    _free_velocity(
+        data.body_vx, data.body_vy, gx, gy, model.dt,
+        data.wall_vx, data.wall_vy, model.wall_nx, model.wall_ny, data.wall_force,
+        model.wall_inv_mass,
+    )  # fmt: skip
+
+
+def predict(model: Model, data: Data) -> None:
+    """x_m = x + (1 - theta) h v, with the velocities at the beginning of the step."""
+    c = (1.0 - model.theta) * model.dt
+    if c != 0.0:
+        _advance(data.body_x, data.body_y, data.body_angle, data.body_vx, data.body_vy,
+                 data.body_omega, c)  # fmt: skip
+        data.wall_px += c * data.wall_vx
+        data.wall_py += c * data.wall_vy
+
+
+def integrate(model: Model, data: Data) -> None:
+    """x+ = x_m + theta h v+."""
+    c = model.theta * model.dt
+    _advance(data.body_x, data.body_y, data.body_angle, data.body_vx, data.body_vy,
+             data.body_omega, c)  # fmt: skip
+    data.wall_px += c * data.wall_vx
+    data.wall_py += c * data.wall_vy
+
+
+@njit(cache=True)
+def _max_speed(vx, vy, om, radius):
+    """Largest |v| + R |omega| over bodies (m/s)."""
+    best = 0.0
+    for k in range(vx.size):
+        s = math.sqrt(vx[k] * vx[k] + vy[k] * vy[k]) + radius[k] * abs(om[k])
+        if s > best:
+            best = s
+    return best
+
+
+def effective_alert(model: Model, data: Data) -> float:
+    """Alert distance of this step: model.alert, widened so that no pair can close unseen.
+
+    A pair's end-of-step gap is g_m + theta h u_n with |u_n| <= 2 v_max (v_max the
+    largest |v| + R |omega|, walls included), so every pair with
+    g_m >= 2 theta h v_max stays open; 2 h v_max covers it with a margin.
+    """
+    v = _max_speed(data.body_vx, data.body_vy, data.body_omega, model.body_radius)
+    if model.n_walls:
+        v = max(v, float(np.max(np.hypot(data.wall_vx, data.wall_vy))))
+    return max(model.alert, 2.0 * model.dt * v)
+
+
+def refresh_lists(model: Model, data: Data, alert: float, force: bool = False) -> bool:
+    """Rebuild the Verlet candidate lists when they may miss a pair; True if rebuilt.
+
+    The lists hold every pair within R_i + R_j + margin at their build; they
+    stay valid while the largest displacement since then is below
+    (margin - alert) / 2.
+    """
+    if not force and data.list_valid:
+        moved = partition.max_displacement(data.body_x, data.body_y, data.list_x, data.list_y)
+        if moved <= 0.5 * (data.list_margin - alert):
+            return False
+    margin = alert + model.skin
+    pairs = partition.build_pairs(data.body_x, data.body_y, model.body_radius, margin)
+    poly = model.body_shape.astype(bool)
+    pi, pj = poly[pairs[0]], poly[pairs[1]]
+    data.pairs_dd = np.ascontiguousarray(pairs[:, ~pi & ~pj])
+    data.pairs_pp = np.ascontiguousarray(pairs[:, pi & pj])
+    mixed = pairs[:, pi ^ pj]
+    # polygon first, disk second
+    swap = ~poly[mixed[0]]
+    mixed = np.where(swap, mixed[::-1], mixed)
+    data.pairs_pd = np.ascontiguousarray(mixed)
+    data.list_x = data.body_x.copy()
+    data.list_y = data.body_y.copy()
+    data.list_margin = margin
+    data.list_valid = True
+    data.list_builds += 1
+    return True
+
+
+def _narrow_phase(model: Model, data: Data, buf: ContactBuffer, alert: float) -> int:
+    """All contact points of the predicted configuration; -1 on buffer overflow."""
+    out = buf.arrays()
+    c = 0
+    if model.has_disks:
+        p = data.pairs_dd
+        c = collide.disk_disk(p[0], p[1], p.shape[1], data.body_x, data.body_y,
+                              model.body_radius, alert, *out, c)  # fmt: skip
+        if c < 0:
+            return c
+    if model.has_polygons:
+        from . import collide_polygon as cp
+
+        p = data.pairs_pp
+        c = cp.polygon_polygon(
+            p[0], p[1], p.shape[1], data.body_x, data.body_y, data.body_angle,
+            model.body_radius, model.body_sides, alert, *out, c,
+        )  # fmt: skip
+        if c < 0:
+            return c
+        if model.has_disks:
+            p = data.pairs_pd
+            c = cp.polygon_disk(
+                p[0], p[1], p.shape[1], data.body_x, data.body_y, data.body_angle,
+                model.body_radius, model.body_sides, alert, *out, c,
+            )  # fmt: skip
+            if c < 0:
+                return c
+    if model.n_walls:
+        if model.has_disks:
+            idx = model.disk_index
+            c = collide.disk_wall(
+                idx, idx.size, data.body_x, data.body_y, model.body_radius,
+                data.wall_px, data.wall_py, model.wall_nx, model.wall_ny, model.n_walls,
+                alert, *out, c,
+            )  # fmt: skip
+            if c < 0:
+                return c
+        if model.has_polygons:
+            from . import collide_polygon as cp
+
+            idx = model.polygon_index
+            c = cp.polygon_wall(
+                idx, idx.size, data.body_x, data.body_y, data.body_angle, model.body_radius,
+                model.body_sides, data.wall_px, data.wall_py, model.wall_nx, model.wall_ny,
+                model.n_walls, alert, *out, c,
+            )  # fmt: skip
+    return c
+
+
+def detect(model: Model, data: Data) -> int:
+    """Refresh candidate lists if needed, then fill data.contacts; returns the point count."""
+    alert = effective_alert(model, data)
+    refresh_lists(model, data, alert)
+    buf = data.contacts
+    while True:
+        c = _narrow_phase(model, data, buf, alert)
+        if c >= 0:
+            break
+        buf.grow(2 * buf.capacity)
+    buf.count = c
+    return c
+
+
+class _Work:
+    """Per-contact solver scratch arrays, reused between steps (grown when needed)."""
+
+    names = ("cni", "cti", "cnj", "ctj", "wnn", "wtt", "wnt", "bias", "mu", "rn", "rt")
+
+    def __init__(self) -> None:
+        self.capacity = -1
+
+    def ensure(self, n: int) -> None:
+        if n > self.capacity:
+            self.capacity = max(n, 2 * self.capacity, 1024)
+            for name in self.names:
+                setattr(self, name, np.zeros(self.capacity))
+
+
+def prepare(model: Model, data: Data) -> None:
+    """Arms, Delassus blocks, gap terms and friction of the detected points."""
+    buf = data.contacts
+    nc = buf.count
+    if data.scratch is None:
+        data.scratch = _Work()
+    work = data.scratch
+    work.ensure(nc)
+    solver.prepare(
+        nc, buf.i, buf.j, buf.x, buf.y, buf.nx, buf.ny, buf.gap, buf.kind,
+        data.body_x, data.body_y, model.body_inv_mass, model.body_inv_inertia,
+        model.wall_nx, model.wall_ny, model.wall_inv_mass, model.mu_grain, model.mu_wall,
+        1.0 / (model.theta * model.dt),
+        work.cni, work.cti, work.cnj, work.ctj, work.wnn, work.wtt, work.wnt, work.bias, work.mu,
+    )  # fmt: skip
+
+
+def solve(model: Model, data: Data) -> None:
+    """Warm start, NLGS and store the impulses of the prepared points."""
+    buf = data.contacts
+    nc = buf.count
+    work = data.scratch
+    key = contact_keys(buf.i[:nc], buf.j[:nc], buf.fa[:nc], buf.fb[:nc], model.n_walls,
+                       model.n_bodies)  # fmt: skip
+    order = np.argsort(data.contact_key, kind="stable")
+    solver.warm_start(key, nc, data.contact_key[order], data.contact_rn[order],
+                      data.contact_rt[order], work.rn, work.rt)  # fmt: skip
+    args_c = (nc, buf.i, buf.j, buf.nx, buf.ny, work.cni, work.cti, work.cnj, work.ctj)
+    args_v = (data.body_vx, data.body_vy, data.body_omega, model.body_inv_mass,
+              model.body_inv_inertia)  # fmt: skip
+    args_w = (data.wall_vx, data.wall_vy, model.wall_nx, model.wall_ny, model.wall_inv_mass)
+    solver.apply_impulses(*args_c, work.rn, work.rt, *args_v, *args_w)
+    it, res, ok = solver.nlgs(
+        *args_c, work.wnn, work.wtt, work.wnt, work.bias, work.mu, work.rn, work.rt,
+        *args_v, *args_w, model.tolerance, model.max_iterations, model.norm,
+    )  # fmt: skip
+    data.iterations = int(it)
+    data.residual = float(res)
+    data.converged = bool(ok)
+    data.contact_key = key
+    data.contact_rn = work.rn[:nc].copy()
+    data.contact_rt = work.rt[:nc].copy()
+    data.wall_reaction = wall_reactions(model, data)
+
+
+def wall_reactions(model: Model, data: Data) -> np.ndarray:
+    """(nw, 2) force of each wall on the grains (N) from the stored impulses."""
+    buf = data.contacts
+    nc = buf.count
+    out = np.zeros((model.n_walls, 2))
+    if model.n_walls == 0 or nc == 0:
+        return out
+    j = buf.j[:nc]
+    m = j < 0
+    w = -1 - j[m]
+    rn = data.contact_rn[m]
+    rt = data.contact_rt[m]
+    nx, ny = buf.nx[:nc][m], buf.ny[:nc][m]
+    # impulse on the wall is rn n + rt t; the wall's force on the grain is its opposite
+    fx = -(rn * nx - rt * ny) / model.dt
+    fy = -(rn * ny + rt * nx) / model.dt
+    np.add.at(out[:, 0], w, fx)
+    np.add.at(out[:, 1], w, fy)
+    return out
+
+
+def step(model: Model, data: Data) -> None:
+    """Advance data by one time step h = model.dt (Moreau-Jean, theta method)."""
+    predict(model, data)
+    detect(model, data)
+    prepare(model, data)
+    free_velocity(model, data)
+    solve(model, data)
+    integrate(model, data)
+    enforce_wall_modes(model, data)
+    data.time += model.dt
+    data.step += 1
+
+
+def enforce_wall_modes(model: Model, data: Data) -> None:
+    """Force-driven walls keep only their normal velocity (round-off guard)."""
+    m = model.wall_mode == WALL_FORCE
+    if np.any(m):
+        s = data.wall_vx[m] * model.wall_nx[m] + data.wall_vy[m] * model.wall_ny[m]
+        data.wall_vx[m] = s * model.wall_nx[m]
+        data.wall_vy[m] = s * model.wall_ny[m]
+
+
+def kinetic_energy(model: Model, data: Data) -> float:
+    """Total kinetic energy of the grains (J per unit thickness)."""
+    v2 = data.body_vx**2 + data.body_vy**2
+    return float(0.5 * np.sum(model.body_mass * v2 + model.body_inertia * data.body_omega**2))
+
+
+def contact_forces(model: Model, data: Data) -> tuple[np.ndarray, np.ndarray]:
+    """(fn, ft) of the stored points: impulse over dt (N)."""
+    return data.contact_rn / model.dt, data.contact_rt / model.dt

@@ -1,0 +1,301 @@
+"""Nonlinear Gauss-Seidel (NLGS) for the contact impulses of one Moreau-Jean step.
+
+Stages, as in Box2D v3's solver: :func:`prepare` (arms and Delassus blocks),
+:func:`warm_start` (impulses of the previous step matched by contact key),
+:func:`apply_impulses` (velocities of the warm-started impulses),
+:func:`nlgs` (the sweeps), then the caller stores the impulses.
+
+Local problem of contact alpha (2D, one point)
+----------------------------------------------
+With n the unit normal from i to j, t = (-n_y, n_x), a_i = point - x_i and
+a_j = point - x_j, the relative velocity u = v_j + w_j x a_j - v_i - w_i x a_i
+in the local frame is u = H^T v with
+
+    u_n = n.(v_j - v_i) + w_j (a_j x n) - w_i (a_i x n)
+    u_t = t.(v_j - v_i) + w_j (a_j x t) - w_i (a_i x t)
+
+(2D cross product a x b = a_x b_y - a_y b_x). The impulse r_n n + r_t t acts
+on j and its opposite on i, so the Delassus block W = H^T M^-1 H is
+
+    W_nn = 1/m_i + 1/m_j + (a_i x n)^2 / I_i + (a_j x n)^2 / I_j
+    W_tt = 1/m_i + 1/m_j + (a_i x t)^2 / I_i + (a_j x t)^2 / I_j
+    W_nt = (a_i x n)(a_i x t) / I_i + (a_j x n)(a_j x t) / I_j
+
+For a disk the arm is parallel to n so W_nt = 0; for a polygon it is not.
+A wall moved by an imposed force adds its inverse mass along its own normal
+n_w: W_nn += (n.n_w)^2 / M, W_tt += (t.n_w)^2 / M, W_nt += (n.n_w)(t.n_w) / M.
+
+Given the other contacts' impulses, u = W r + b. The law solved exactly is
+Signorini with the gap term (LMGC90's IQS idea), with g_m the gap on the
+predicted configuration x_m = x + (1 - theta) h v:
+
+    u~_n = u_n + max(0, g_m) / (theta h),   0 <= r_n  _|_  u~_n >= 0
+
+so the end-of-step gap g_m + theta h u_n is >= 0 when the predicted gap was
+open, and a penetration is never pushed apart (u_n >= 0 then). Why not close
+a predicted penetration too: with theta = 1/2 that would ask for u_n^+ =
+-u_n^- after an impact, an elastic rebound; the inelastic law u_n^+ >= 0 of
+Moreau is kept instead, and a pair approaching at speed u may end an impact
+step penetrated by at most (1 - theta) h |u| (bounded, tested, never growing
+while the contact persists). and exact Coulomb:
+|r_t| <= mu r_n; |r_t| < mu r_n implies u_t = 0; otherwise r_t = -mu r_n
+sign(u_t). :func:`local_solve` enumerates the three cases (stick, slide
+forward, slide backward) with the W_nt coupling, which the bare clip of r_t
+to [-mu r_n, mu r_n] ignores.
+
+Convergence (LMGC90's relative-change idea): after each sweep,
+quad = sqrt(sum |W dr|^2 / sum |W r|^2) with |W x|^2 = (W_nn x_n)^2 +
+(W_tt x_t)^2 summed over contacts (dr the change of the sweep), or
+max = max |W dr| / mean |W r|; the solve stops when the chosen norm is below
+the tolerance or at the iteration cap.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def local_solve(wnn, wtt, wnt, bn, bt, mu):
+    """Exact solution (r_n, r_t) of the 2x2 Signorini-Coulomb problem u = W r + b.
+
+    bn already includes the gap term max(0, g)/(theta h). Returns r = 0 when
+    bn >= 0 (the contact opens). Cases: stick r = -W^-1 b if it lies in the
+    cone; else sliding with r_t = -s mu r_n and u_n = 0, i.e.
+    r_n = -bn / (W_nn - s mu W_nt), accepted when r_n >= 0 and s u_t >= 0.
+    """
+    if bn >= 0.0:
+        return 0.0, 0.0
+    if mu == 0.0:
+        return -bn / wnn, 0.0
+    det = wnn * wtt - wnt * wnt
+    rn = (wnt * bt - wtt * bn) / det
+    rt = (wnt * bn - wnn * bt) / det
+    if rn >= 0.0 and abs(rt) <= mu * rn:
+        return rn, rt
+    # sliding: the friction impulse points opposite to the slip direction s
+    s = -1.0 if rt > 0.0 else 1.0
+    for _ in range(2):
+        den = wnn - s * mu * wnt
+        if den > 0.0:
+            rn = -bn / den
+            rt = -s * mu * rn
+            ut = wnt * rn + wtt * rt + bt
+            if rn >= 0.0 and s * ut >= 0.0:
+                return rn, rt
+        s = -s
+    # not reachable for mu * |W_nt| < W_nn; keep a cone-admissible answer
+    rn = -bn / wnn
+    rt = -bt / wtt
+    lim = mu * rn
+    if rt > lim:
+        rt = lim
+    elif rt < -lim:
+        rt = -lim
+    return rn, rt
+
+
+@njit(cache=True)
+def prepare(
+    n_c, c_i, c_j, c_x, c_y, c_nx, c_ny, c_gap, c_kind,
+    body_x, body_y, inv_mass, inv_inertia,
+    wall_nx, wall_ny, wall_inv_mass, mu_grain, mu_wall, gap_scale,
+    out_cni, out_cti, out_cnj, out_ctj, out_wnn, out_wtt, out_wnt, out_bias, out_mu,
+):  # fmt: skip
+    """Arms, Delassus blocks, gap terms and friction of the n_c contact points.
+
+    gap_scale = 1/(theta h): out_bias = max(0, g_m) * gap_scale.
+    """
+    for k in range(n_c):
+        i = c_i[k]
+        j = c_j[k]
+        nx = c_nx[k]
+        ny = c_ny[k]
+        tx = -ny
+        ty = nx
+        ax = c_x[k] - body_x[i]
+        ay = c_y[k] - body_y[i]
+        cni = ax * ny - ay * nx
+        cti = ax * ty - ay * tx
+        mi = inv_mass[i]
+        ii = inv_inertia[i]
+        wnn = mi + ii * cni * cni
+        wtt = mi + ii * cti * cti
+        wnt = ii * cni * cti
+        if j >= 0:
+            bx = c_x[k] - body_x[j]
+            by = c_y[k] - body_y[j]
+            cnj = bx * ny - by * nx
+            ctj = bx * ty - by * tx
+            mj = inv_mass[j]
+            ij = inv_inertia[j]
+            wnn += mj + ij * cnj * cnj
+            wtt += mj + ij * ctj * ctj
+            wnt += ij * cnj * ctj
+            out_mu[k] = mu_grain
+        else:
+            w = -1 - j
+            cnj = 0.0
+            ctj = 0.0
+            m = wall_inv_mass[w]
+            dn = nx * wall_nx[w] + ny * wall_ny[w]
+            dt = tx * wall_nx[w] + ty * wall_ny[w]
+            wnn += m * dn * dn
+            wtt += m * dt * dt
+            wnt += m * dn * dt
+            out_mu[k] = mu_wall
+        out_cni[k] = cni
+        out_cti[k] = cti
+        out_cnj[k] = cnj
+        out_ctj[k] = ctj
+        out_wnn[k] = wnn
+        out_wtt[k] = wtt
+        out_wnt[k] = wnt
+        g = c_gap[k]
+        out_bias[k] = g * gap_scale if g > 0.0 else 0.0
+
+
+@njit(cache=True)
+def warm_start(new_key, n_new, old_key_sorted, old_rn_sorted, old_rt_sorted, out_rn, out_rt):
+    """Impulses of the previous step for matching keys, zero for new points; returns matches."""
+    m = old_key_sorted.size
+    hits = 0
+    for k in range(n_new):
+        key = new_key[k]
+        pos = np.searchsorted(old_key_sorted, key)
+        if pos < m and old_key_sorted[pos] == key:
+            out_rn[k] = old_rn_sorted[pos]
+            out_rt[k] = old_rt_sorted[pos]
+            hits += 1
+        else:
+            out_rn[k] = 0.0
+            out_rt[k] = 0.0
+    return hits
+
+
+@njit(cache=True)
+def apply_impulses(
+    n_c, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, rn, rt,
+    vx, vy, om, inv_mass, inv_inertia, wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
+):  # fmt: skip
+    """v += M^-1 H r for the impulses (rn, rt) of the n_c points (bodies and force walls)."""
+    for k in range(n_c):
+        i = c_i[k]
+        j = c_j[k]
+        nx = c_nx[k]
+        ny = c_ny[k]
+        px = rn[k] * nx - rt[k] * ny
+        py = rn[k] * ny + rt[k] * nx
+        mi = inv_mass[i]
+        vx[i] -= mi * px
+        vy[i] -= mi * py
+        om[i] -= inv_inertia[i] * (rn[k] * c_cni[k] + rt[k] * c_cti[k])
+        if j >= 0:
+            mj = inv_mass[j]
+            vx[j] += mj * px
+            vy[j] += mj * py
+            om[j] += inv_inertia[j] * (rn[k] * c_cnj[k] + rt[k] * c_ctj[k])
+        else:
+            w = -1 - j
+            ds = wall_inv_mass[w] * (px * wall_nx[w] + py * wall_ny[w])
+            wall_vx[w] += ds * wall_nx[w]
+            wall_vy[w] += ds * wall_ny[w]
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def nlgs(
+    n_c, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias, c_mu,
+    rn, rt, vx, vy, om, inv_mass, inv_inertia,
+    wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
+    tol, max_iter, norm,
+):  # fmt: skip
+    """Gauss-Seidel sweeps until convergence; velocities are updated after every local solve.
+
+    On entry (vx, vy, om, wall velocities) must equal v_free + M^-1 H r for
+    the entry impulses (rn, rt). Returns (iterations, residual, converged).
+    """
+    if n_c == 0:
+        return 0, 0.0, True
+    it = 0
+    res = 0.0
+    converged = False
+    while it < max_iter:
+        it += 1
+        sum_d = 0.0
+        sum_r = 0.0
+        sum_abs_r = 0.0
+        max_d = 0.0
+        for k in range(n_c):
+            i = c_i[k]
+            j = c_j[k]
+            nx = c_nx[k]
+            ny = c_ny[k]
+            cni = c_cni[k]
+            cti = c_cti[k]
+            if j >= 0:
+                dvx = vx[j] - vx[i]
+                dvy = vy[j] - vy[i]
+                un = dvx * nx + dvy * ny + om[j] * c_cnj[k] - om[i] * cni
+                ut = -dvx * ny + dvy * nx + om[j] * c_ctj[k] - om[i] * cti
+            else:
+                w = -1 - j
+                dvx = wall_vx[w] - vx[i]
+                dvy = wall_vy[w] - vy[i]
+                un = dvx * nx + dvy * ny - om[i] * cni
+                ut = -dvx * ny + dvy * nx - om[i] * cti
+            wnn = c_wnn[k]
+            wtt = c_wtt[k]
+            wnt = c_wnt[k]
+            rn0 = rn[k]
+            rt0 = rt[k]
+            bn = un - wnn * rn0 - wnt * rt0 + c_bias[k]
+            bt = ut - wnt * rn0 - wtt * rt0
+            rn1, rt1 = local_solve(wnn, wtt, wnt, bn, bt, c_mu[k])
+            drn = rn1 - rn0
+            drt = rt1 - rt0
+            rn[k] = rn1
+            rt[k] = rt1
+            if drn != 0.0 or drt != 0.0:
+                px = drn * nx - drt * ny
+                py = drn * ny + drt * nx
+                mi = inv_mass[i]
+                vx[i] -= mi * px
+                vy[i] -= mi * py
+                om[i] -= inv_inertia[i] * (drn * cni + drt * cti)
+                if j >= 0:
+                    mj = inv_mass[j]
+                    vx[j] += mj * px
+                    vy[j] += mj * py
+                    om[j] += inv_inertia[j] * (drn * c_cnj[k] + drt * c_ctj[k])
+                else:
+                    w = -1 - j
+                    ds = wall_inv_mass[w] * (px * wall_nx[w] + py * wall_ny[w])
+                    wall_vx[w] += ds * wall_nx[w]
+                    wall_vy[w] += ds * wall_ny[w]
+            a = wnn * drn
+            b = wtt * drt
+            d2 = a * a + b * b
+            sum_d += d2
+            a = wnn * rn1
+            b = wtt * rt1
+            r2 = a * a + b * b
+            sum_r += r2
+            if norm == 1:
+                sum_abs_r += math.sqrt(r2)
+                if d2 > max_d:
+                    max_d = d2
+        if sum_r <= 0.0:
+            res = 0.0
+            converged = True
+            break
+        if norm == 0:
+            res = math.sqrt(sum_d / sum_r)
+        else:
+            res = math.sqrt(max_d) * n_c / sum_abs_r
+        if res < tol:
+            converged = True
+            break
+    return it, res, converged

@@ -1,0 +1,64 @@
+"""Small scenes built with the engine's Python API (shared by the tests)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cdsim.model import WALL_FORCE, make_data, make_model
+
+
+def disk_column(n=10, d=0.025, mu=0.4, dt=1e-3, tol=1e-6):
+    """n equal disks stacked on a floor at y = 0 under gravity."""
+    model = make_model(
+        shape=np.zeros(n), sides=np.zeros(n), diameter=np.full(n, d), density=2600.0,
+        wall_name=("floor",), wall_normal=[[0.0, 1.0]], gravity=(0.0, -9.81), dt=dt,
+        mu_grain=mu, mu_wall=mu, tolerance=tol,
+    )  # fmt: skip
+    data = make_data(model, x=np.zeros(n), y=d / 2 + d * np.arange(n), wall_point=[[0.0, 0.0]])
+    return model, data
+
+
+def disk_box(n=200, seed=0, mu=0.4, dt=1e-3, speed=0.5, ratio=2.0, tol=1e-5, box=None):
+    """Random polydisperse disks with random velocities in a closed fixed box, no gravity."""
+    rng = np.random.default_rng(seed)
+    dmin = 0.02
+    side = int(np.ceil(np.sqrt(n)))
+    pitch = dmin * ratio * 1.05
+    L = side * pitch if box is None else box
+    gx, gy = np.meshgrid(np.arange(side), np.arange(side))
+    x = (gx.ravel()[:n] + 0.5) * pitch
+    y = (gy.ravel()[:n] + 0.5) * pitch
+    diam = rng.uniform(dmin, dmin * ratio, n)
+    walls = ("bottom", "top", "left", "right")
+    normals = [[0, 1], [0, -1], [1, 0], [-1, 0]]
+    points = [[0, 0], [0, L], [0, 0], [L, 0]]
+    model = make_model(
+        shape=np.zeros(n), sides=np.zeros(n), diameter=diam, density=2600.0, wall_name=walls,
+        wall_normal=normals, dt=dt, mu_grain=mu, mu_wall=mu, tolerance=tol,
+    )  # fmt: skip
+    v = rng.normal(size=(n, 2)) * speed
+    data = make_data(model, x=x, y=y, vx=v[:, 0], vy=v[:, 1], omega=rng.normal(size=n) * 5,
+                     wall_point=points)  # fmt: skip
+    return model, data
+
+
+def piston_box(n=100, seed=1, force=50.0, wall_mass=10.0, dt=1e-3):
+    """Disks in a box whose top wall is pushed down by a constant force."""
+    rng = np.random.default_rng(seed)
+    side = int(np.ceil(np.sqrt(n)))
+    pitch = 0.03
+    L = side * pitch
+    gx, gy = np.meshgrid(np.arange(side), np.arange(side))
+    x = (gx.ravel()[:n] + 0.5) * pitch
+    y = (gy.ravel()[:n] + 0.5) * pitch
+    diam = rng.uniform(0.02, 0.028, n)
+    model = make_model(
+        shape=np.zeros(n), sides=np.zeros(n), diameter=diam, density=2600.0,
+        wall_name=("bottom", "top", "left", "right"),
+        wall_normal=[[0, 1], [0, -1], [1, 0], [-1, 0]],
+        wall_mode=[0, WALL_FORCE, 0, 0], wall_mass=[0, wall_mass, 0, 0], dt=dt,
+        mu_grain=0.4, mu_wall=0.0, tolerance=1e-5,
+    )  # fmt: skip
+    data = make_data(model, x=x, y=y, wall_point=[[0, 0], [0, L + 0.01], [0, 0], [L, 0]],
+                     wall_force=[0, force, 0, 0])  # fmt: skip
+    return model, data

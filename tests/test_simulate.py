@@ -1,0 +1,130 @@
+"""Physics of the time step on analytic cases and invariants (disks and walls)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scenes import disk_box, disk_column, piston_box
+
+from cdsim.contacts import KIND_DISK_DISK
+from cdsim.model import make_data, make_model
+from cdsim.simulate import contact_forces, kinetic_energy, step
+
+
+def run(model, data, n):
+    for _ in range(n):
+        step(model, data)
+
+
+def test_static_column_forces_equal_weight_above():
+    n, d = 10, 0.025
+    model, data = disk_column(n=n, d=d, tol=1e-7)
+    run(model, data, 300)
+    fn, _ = contact_forces(model, data)
+    c = data.contacts
+    weight = model.body_mass[0] * 9.81
+    seen = 0
+    for k in range(c.count):
+        if fn[k] <= 0:
+            continue
+        seen += 1
+        lower = c.i[k]
+        above = n - 1 - lower if c.j[k] >= 0 else n
+        assert fn[k] == pytest.approx(above * weight, rel=1e-4)
+    assert seen == n
+    # nothing sinks: penetrations stay a tiny fraction of the radius
+    assert np.min(c.gap[: c.count]) > -1e-4 * d / 2
+    assert np.max(np.abs(data.body_vy)) < 1e-6
+
+
+@pytest.mark.parametrize("mu, rolls", [(0.5, True), (0.05, False)])
+def test_disk_on_incline_rolls_or_slides(mu, rolls):
+    alpha = math.radians(20.0)
+    g = 9.81
+    d = 0.05
+    model = make_model(
+        shape=[0], sides=[0], diameter=[d], density=2600.0, wall_name=("slope",),
+        wall_normal=[[0.0, 1.0]], gravity=(g * math.sin(alpha), -g * math.cos(alpha)),
+        dt=1e-3, mu_grain=mu, mu_wall=mu, tolerance=1e-10,
+    )  # fmt: skip
+    data = make_data(model, x=[0.0], y=[d / 2], wall_point=[[0.0, 0.0]])
+    nsteps = 400
+    run(model, data, nsteps)
+    t = data.time
+    a = 2 * data.body_x[0] / t**2
+    r = d / 2
+    if rolls:
+        assert a == pytest.approx(2.0 / 3.0 * g * math.sin(alpha), rel=1e-6)
+        assert data.body_omega[0] * r == pytest.approx(-data.body_vx[0], rel=1e-6)
+    else:
+        assert a == pytest.approx(g * (math.sin(alpha) - mu * math.cos(alpha)), rel=1e-6)
+        # friction torque: I dw/dt = -mu m g cos(alpha) r
+        alpha_w = -2.0 * mu * g * math.cos(alpha) / r
+        assert data.body_omega[0] == pytest.approx(alpha_w * t, rel=1e-6)
+    assert data.body_y[0] == pytest.approx(r, abs=1e-9)
+
+
+def test_head_on_impact_conserves_momentum():
+    d = np.array([0.02, 0.04])
+    model = make_model(shape=[0, 0], sides=[0, 0], diameter=d, density=2600.0, dt=1e-3,
+                       mu_grain=0.4, tolerance=1e-12)  # fmt: skip
+    data = make_data(model, x=[0.0, 0.05], y=[0.0, 0.0], vx=[1.5, -0.5])
+    p0 = np.sum(model.body_mass * data.body_vx)
+    e0 = kinetic_energy(model, data)
+    run(model, data, 40)
+    p1 = np.sum(model.body_mass * data.body_vx)
+    assert p1 == pytest.approx(p0, rel=1e-12)
+    # Moreau-Jean with Signorini at velocity level is a perfectly inelastic impact
+    assert data.body_vx[0] == pytest.approx(data.body_vx[1], rel=1e-9)
+    assert kinetic_energy(model, data) < e0
+
+
+def test_closed_box_never_gains_energy_and_respects_the_cone():
+    model, data = disk_box(n=150, seed=3, mu=0.4)
+    e_prev = kinetic_energy(model, data)
+    vmax = np.max(
+        np.hypot(data.body_vx, data.body_vy) + model.body_radius * np.abs(data.body_omega)
+    )
+    for _ in range(150):
+        step(model, data)
+        e = kinetic_energy(model, data)
+        assert e <= e_prev * (1 + 1e-9) + 1e-15
+        e_prev = e
+        fn, ft = contact_forces(model, data)
+        assert np.all(fn >= 0.0)
+        mu = np.where(data.contacts.j[: data.contacts.count] >= 0, model.mu_grain, model.mu_wall)
+        assert np.all(np.abs(ft) <= mu * fn * (1 + 1e-9) + 1e-12)
+        # an impact at relative speed u leaves at most (1 - theta) h u of penetration
+        c = data.contacts
+        bound = (1 - model.theta) * model.dt * 2 * vmax
+        assert np.min(c.gap[: c.count], initial=0.0) > -bound
+
+
+def test_frictionless_contacts_carry_no_tangential_force():
+    model, data = disk_box(n=100, seed=5, mu=0.0)
+    run(model, data, 50)
+    _, ft = contact_forces(model, data)
+    assert np.all(ft == 0.0)
+
+
+def test_force_driven_wall_reaches_equilibrium_with_its_load():
+    force = 50.0
+    model, data = piston_box(force=force)
+    run(model, data, 1500)
+    top = 1
+    # the grains push back with the imposed force and the piston is at rest
+    assert -data.wall_reaction[top, 1] == pytest.approx(force, rel=2e-3)
+    assert abs(data.wall_vy[top]) < 1e-4
+    bottom = data.wall_reaction[0, 1]
+    weight_free = 0.0  # no gravity: the bottom carries the piston force
+    assert bottom == pytest.approx(force + weight_free, rel=2e-3)
+
+
+def test_disk_pairs_are_disk_disk_kind():
+    model, data = disk_box(n=50, seed=2)
+    run(model, data, 5)
+    c = data.contacts
+    kinds = c.kind[: c.count][c.j[: c.count] >= 0]
+    assert np.all(kinds == KIND_DISK_DISK)
