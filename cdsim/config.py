@@ -1,0 +1,1007 @@
+"""Config files: YAML -> frozen dataclasses, parsed and validated once, completely.
+
+A config is read by :func:`load_config` (a file), :func:`parse_text` (its text)
+or :func:`parse_config` (an already loaded mapping); :func:`load_yaml` is the
+YAML reader they share. Every key is checked before anything runs; the first
+problem raises :class:`ConfigError`, whose ``path`` names the key
+(``stages[1].confining_stress``, ``""`` for the file as a whole) and whose
+message says what is wrong and what is allowed. A key that is not known is an
+error. Booleans are not numbers; integers are accepted where floats are
+expected; a vector is a list of 2 numbers; numbers must be finite. An explicit
+``null`` means "not given" only for keys whose default is "none" (``alert``,
+``verlet_skin``, ``drive``, ``every`` ...); elsewhere it is an error. Besides
+standard YAML 1.1, floats without a dot (``1e-3``) are read as floats, and a
+key repeated in one mapping is an error. Units are SI.
+
+Schema (R: required; otherwise the default; ``-``: optional, none)::
+
+    key                          type / allowed                          default
+    name                         non-empty string                        R
+    seed                         integer >= 0                            0
+    gravity                      [gx, gy] m/s^2                          [0, 0]
+    density                      number > 0, kg/m^3                      R
+    friction                     mapping                                 R
+      grain_grain, grain_wall    number >= 0 (Coulomb coefficients)      R
+    bodies | sample              exactly one of the two                  R
+    walls                        list, only with bodies                  []
+      name                       non-empty string, unique                R
+      point                      [x, y] m                                R
+      normal                     [nx, ny] non-zero, stored normalised    R
+      drive                      {velocity: [vx, vy] m/s} | {force: F N} -
+      mass                       number > 0, kg; required iff force drive -
+    bodies                       non-empty list
+      shape                      disk | polygon                          R
+      diameter                   number > 0, m (circumscribed circle)    R
+      position                   [x, y] m                                R
+      sides                      integer in [3, 32]; polygons only       R (polygon)
+      angle                      rad                                     0
+      velocity                   [vx, vy] m/s                            [0, 0]
+      omega                      rad/s                                   0
+    sample                       mapping (generated sample; its four walls
+                                 are named left, right, bottom, top)
+      shape, sides               as for bodies                           R
+      count                      integer >= 1                            R
+      size_classes               non-empty list of {diameter > 0 m,      R
+                                 fraction in (0, 1] by number}, sum 1 +- 1e-6
+      aspect_ratio               number > 0, box h/l                     2.0
+      packing_fraction           (0, 0.7], solid fraction of the loose   0.5
+                                 generated packing (sizes the box)
+      wall_mass                  auto | number > 0, kg                   auto
+      angle                      random | number, rad (polygons)         random
+    solver                       mapping                                 R
+      dt                         number > 0, s                           R
+      tolerance                  number > 0                              1.666e-4
+      max_iterations             integer >= 1                            10000
+      theta                      number in [0.5, 1]                      0.5
+      norm                       quad | max                              quad
+      alert                      number > 0, m                           - (engine picks)
+      verlet_skin                number >= 0, m                          - (engine picks)
+    stages                       non-empty list; each has name (unique, R),
+                                 kind (R) and every (integer >= 1, overrides
+                                 output.every for the stage; -)
+      kind: free                 duration: number > 0, s                 R
+      kind: isotropic            confining_stress: number > 0, Pa        R
+        (sample only)            max_duration: number > 0, s             20.0
+                                 until: mapping, all keys optional       (defaults)
+                                   kinetic_energy: > 0, kinetic energy   1e-6
+                                     / (confining_stress x box area)
+                                   stress_error: > 0, relative gap of    0.01
+                                     each wall stress to confining_stress
+                                   checks: integer >= 1, consecutive     10
+                                     checks the criteria must hold
+                                   check_every: integer >= 1, steps      50
+      kind: biaxial              confining_stress: number > 0, Pa        R
+        (sample only)            velocity: number > 0, m/s (top wall     0.01
+                                   moves down)
+                                 until: exactly one of eq, e1 (strains   R
+                                   > 0) or duration (s > 0)
+                                 max_duration: number > 0, s             -
+    output                       mapping                                 (defaults)
+      every                      integer >= 1, record every n-th step    10
+      contacts, bodies, walls    true | false                            true
+
+Parsed values: tuples instead of lists; ``BodySpec.sides`` is 0 for disks;
+``SampleSpec.wall_mass`` None means auto, ``SampleSpec.angle`` None means
+random; ``Config.walls`` is empty for a generated sample (the generator makes
+its walls); ``StageSpec`` and ``Until`` fields that do not apply to a stage's
+kind are None, and an isotropic stage always has a complete ``Until``.
+:func:`config_hash` fingerprints the parsed config (not its text, comments or
+file name), so ``--resume`` can refuse a run file made from another config.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import re
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+# --- defaults: the only place they are written --------------------------------
+DEFAULT_SEED = 0
+DEFAULT_GRAVITY = (0.0, 0.0)  # m/s^2
+DEFAULT_BODY_ANGLE = 0.0  # rad
+DEFAULT_BODY_VELOCITY = (0.0, 0.0)  # m/s
+DEFAULT_BODY_OMEGA = 0.0  # rad/s
+DEFAULT_ASPECT_RATIO = 2.0  # box height / width
+DEFAULT_PACKING_FRACTION = 0.5  # solid fraction of the loose generated packing
+DEFAULT_TOLERANCE = 1.666e-4  # NLGS convergence criterion (dimensionless)
+DEFAULT_MAX_ITERATIONS = 10000
+DEFAULT_THETA = 0.5
+DEFAULT_NORM = "quad"
+DEFAULT_ISOTROPIC_MAX_DURATION = 20.0  # s
+DEFAULT_KINETIC_ENERGY = 1e-6  # kinetic energy / (confining_stress x box area)
+DEFAULT_STRESS_ERROR = 0.01  # relative gap of each wall stress to confining_stress
+DEFAULT_CHECKS = 10  # consecutive checks the criteria must hold
+DEFAULT_CHECK_EVERY = 50  # steps between two checks
+DEFAULT_BIAXIAL_VELOCITY = 0.01  # m/s, top wall moving down
+DEFAULT_OUTPUT_EVERY = 10  # record every n-th step
+
+# --- limits and vocabularies ---------------------------------------------------
+SHAPES = ("disk", "polygon")
+MIN_SIDES = 3
+MAX_SIDES = 32
+NORMS = ("quad", "max")
+STAGE_KINDS = ("free", "isotropic", "biaxial")
+MAX_PACKING_FRACTION = 0.7  # densest loose packing the generator is asked to place
+FRACTION_SUM_TOLERANCE = 1e-6
+# A body may reach past a wall by this much times its diameter: enough for
+# positions rounded to 6 significant digits (the contract's example pentagon
+# sits 5e-7 diameters past its floor), far below any contact alert distance.
+WALL_OVERLAP_TOLERANCE = 1e-5
+GENERATED_WALL_NAMES = ("left", "right", "bottom", "top")
+
+TOP_KEYS = (
+    "name",
+    "seed",
+    "gravity",
+    "density",
+    "friction",
+    "walls",
+    "bodies",
+    "sample",
+    "solver",
+    "stages",
+    "output",
+)
+FRICTION_KEYS = ("grain_grain", "grain_wall")
+WALL_KEYS = ("name", "point", "normal", "drive", "mass")
+DRIVE_KEYS = ("velocity", "force")
+BODY_KEYS = ("shape", "diameter", "position", "sides", "angle", "velocity", "omega")
+SAMPLE_KEYS = (
+    "shape",
+    "sides",
+    "count",
+    "size_classes",
+    "aspect_ratio",
+    "packing_fraction",
+    "wall_mass",
+    "angle",
+)
+SIZE_CLASS_KEYS = ("diameter", "fraction")
+SOLVER_KEYS = ("dt", "tolerance", "max_iterations", "theta", "norm", "alert", "verlet_skin")
+STAGE_KEYS = {
+    "free": ("name", "kind", "duration", "every"),
+    "isotropic": ("name", "kind", "confining_stress", "max_duration", "until", "every"),
+    "biaxial": ("name", "kind", "confining_stress", "velocity", "until", "max_duration", "every"),
+}
+ISOTROPIC_UNTIL_KEYS = ("kinetic_energy", "stress_error", "checks", "check_every")
+BIAXIAL_UNTIL_KEYS = ("eq", "e1", "duration")
+OUTPUT_KEYS = ("every", "contacts", "bodies", "walls")
+
+Vector = tuple[float, float]
+
+
+# --- error -----------------------------------------------------------------------
+class ConfigError(Exception):
+    """An invalid config: ``path`` is the key path ("" for the whole file)."""
+
+    def __init__(self, path: str, message: str) -> None:
+        self.path = path
+        self.message = message
+        super().__init__(f"{path}: {message}" if path else message)
+
+
+# --- parsed config -----------------------------------------------------------------
+@dataclass(frozen=True)
+class Friction:
+    grain_grain: float  # Coulomb coefficient between two grains, >= 0
+    grain_wall: float  # Coulomb coefficient between a grain and a wall, >= 0
+
+
+@dataclass(frozen=True)
+class Drive:
+    velocity: Vector | None = None  # m/s, imposed wall velocity
+    force: float | None = None  # N, constant force along the wall normal (towards the grains)
+
+
+@dataclass(frozen=True)
+class WallSpec:
+    name: str
+    point: Vector  # m, a point of the line
+    normal: Vector  # unit vector; grains stay on the side it points to
+    drive: Drive | None = None  # None: fixed wall
+    mass: float | None = None  # kg, only with a force drive
+
+
+@dataclass(frozen=True)
+class BodySpec:
+    shape: str  # "disk" | "polygon"
+    diameter: float  # m, circumscribed circle for polygons
+    position: Vector  # m
+    sides: int = 0  # 0 for disks
+    angle: float = DEFAULT_BODY_ANGLE  # rad
+    velocity: Vector = DEFAULT_BODY_VELOCITY  # m/s
+    omega: float = DEFAULT_BODY_OMEGA  # rad/s
+
+
+@dataclass(frozen=True)
+class SizeClass:
+    diameter: float  # m
+    fraction: float  # by number, in (0, 1]
+
+
+@dataclass(frozen=True)
+class SampleSpec:
+    shape: str  # "disk" | "polygon"
+    sides: int  # 0 for disks
+    count: int  # number of grains
+    size_classes: tuple[SizeClass, ...]
+    aspect_ratio: float = DEFAULT_ASPECT_RATIO  # box height / width
+    packing_fraction: float = DEFAULT_PACKING_FRACTION  # loose generated packing
+    wall_mass: float | None = None  # kg per wall; None: auto
+    angle: float | None = None  # rad, polygon orientation; None: random
+
+
+@dataclass(frozen=True)
+class SolverSpec:
+    dt: float  # s
+    tolerance: float = DEFAULT_TOLERANCE
+    max_iterations: int = DEFAULT_MAX_ITERATIONS
+    theta: float = DEFAULT_THETA  # in [0.5, 1]
+    norm: str = DEFAULT_NORM  # "quad" | "max"
+    alert: float | None = None  # m; None: the engine picks
+    verlet_skin: float | None = None  # m; None: the engine picks
+
+
+@dataclass(frozen=True)
+class Until:
+    eq: float | None = None  # biaxial: shear strain e1 - e2 to reach
+    e1: float | None = None  # biaxial: axial strain to reach
+    duration: float | None = None  # biaxial: s
+    kinetic_energy: float | None = None  # isotropic: Ek / (confining_stress x box area)
+    stress_error: float | None = None  # isotropic: relative wall stress gap
+    checks: int | None = None  # isotropic: consecutive checks that must hold
+    check_every: int | None = None  # isotropic: steps between checks
+
+
+@dataclass(frozen=True)
+class StageSpec:
+    name: str
+    kind: str  # "free" | "isotropic" | "biaxial"
+    duration: float | None = None  # s, free stages
+    confining_stress: float | None = None  # Pa (N/m in 2D), isotropic and biaxial
+    velocity: float | None = None  # m/s, biaxial top wall
+    max_duration: float | None = None  # s, isotropic (always set) and biaxial (optional)
+    until: Until | None = None  # isotropic (always set) and biaxial
+    every: int | None = None  # record every n-th step; None: output.every
+
+
+@dataclass(frozen=True)
+class OutputSpec:
+    every: int = DEFAULT_OUTPUT_EVERY
+    contacts: bool = True
+    bodies: bool = True
+    walls: bool = True
+
+
+@dataclass(frozen=True)
+class Config:
+    name: str
+    seed: int
+    gravity: Vector  # m/s^2
+    density: float  # kg/m^3
+    friction: Friction
+    walls: tuple[WallSpec, ...]  # empty for a generated sample
+    bodies: tuple[BodySpec, ...] | None  # None for a generated sample
+    sample: SampleSpec | None  # None for explicit bodies
+    solver: SolverSpec
+    stages: tuple[StageSpec, ...]
+    output: OutputSpec
+    text: str = ""  # the config text as given
+    source: str = ""  # the file it was read from ("" if none)
+
+    @property
+    def stem(self) -> str:
+        """File name without suffix (names the default run file); ``name`` if no file."""
+        return Path(self.source).stem if self.source else self.name
+
+    @property
+    def generated(self) -> bool:
+        """True for a generated sample, False for explicit bodies."""
+        return self.sample is not None
+
+
+# --- value checks ----------------------------------------------------------------
+_REQUIRED = object()
+
+
+class _Reject(Exception):
+    """Raised by a check; without a message the error is 'must be <expects>, got ...'."""
+
+    def __init__(self, message: str | None = None) -> None:
+        super().__init__(message)
+        self.message = message
+
+
+class _Check:
+    """A value check: what it expects (for messages) and a converting function."""
+
+    def __init__(self, expects: str, convert: Callable[[Any], Any]) -> None:
+        self.expects = expects
+        self.convert = convert
+
+    def __call__(self, value: Any, path: str) -> Any:
+        try:
+            return self.convert(value)
+        except _Reject as reject:
+            message = reject.message or f"must be {self.expects}, got {_describe(value)}"
+            raise ConfigError(path, message) from None
+
+
+def _describe(value: Any) -> str:
+    """Short description of a bad value for an error message."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return f"{str(value).lower()} (a boolean)"
+    if isinstance(value, str):
+        text = value if len(value) <= 40 else value[:37] + "..."
+        try:
+            float(value)
+        except ValueError:
+            return f"{text!r} (a string)"
+        return f"{text!r} (a string; write numbers without quotes)"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, Mapping):
+        return "a mapping"
+    if isinstance(value, (list, tuple)):
+        text = repr(list(value))
+        text = text if len(text) <= 60 else text[:57] + "..."
+        return f"{text} (a list of {len(value)})"
+    return f"{value!r} (a {type(value).__name__})"
+
+
+def _fmt(x: float) -> str:
+    return f"{x:g}"
+
+
+def _as_float(value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise _Reject
+    try:
+        x = float(value)
+    except OverflowError:
+        raise _Reject from None
+    if not math.isfinite(x):
+        raise _Reject
+    return x
+
+
+def _bounds(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool) -> str:
+    if lo is not None and hi is not None:
+        return f" in {'(' if lo_open else '['}{_fmt(lo)}, {_fmt(hi)}{')' if hi_open else ']'}"
+    if lo is not None:
+        return f" {'>' if lo_open else '>='} {_fmt(lo)}"
+    if hi is not None:
+        return f" {'<' if hi_open else '<='} {_fmt(hi)}"
+    return ""
+
+
+def _in_bounds(x: float, lo: float | None, hi: float | None, lo_open: bool, hi_open: bool) -> bool:
+    if lo is not None and (x <= lo if lo_open else x < lo):
+        return False
+    return not (hi is not None and (x >= hi if hi_open else x > hi))
+
+
+def _number(
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    hi_open: bool = False,
+) -> _Check:
+    def convert(value: Any) -> float:
+        x = _as_float(value)
+        if not _in_bounds(x, lo, hi, lo_open, hi_open):
+            raise _Reject
+        return x
+
+    return _Check("a number" + _bounds(lo, hi, lo_open, hi_open), convert)
+
+
+def _integer(lo: int | None = None, hi: int | None = None) -> _Check:
+    def convert(value: Any) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise _Reject
+        if not _in_bounds(value, lo, hi, False, False):
+            raise _Reject
+        return int(value)
+
+    return _Check("an integer" + _bounds(lo, hi, False, False), convert)
+
+
+def _choice(options: Sequence[str]) -> _Check:
+    def convert(value: Any) -> str:
+        if not isinstance(value, str) or value not in options:
+            raise _Reject
+        return value
+
+    return _Check("one of " + ", ".join(options), convert)
+
+
+def _convert_string(value: Any) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise _Reject
+    return value
+
+
+def _convert_bool(value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise _Reject
+    return value
+
+
+def _convert_vector(value: Any) -> Vector:
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise _Reject
+    return (_as_float(value[0]), _as_float(value[1]))
+
+
+_STRING = _Check("a non-empty string", _convert_string)
+_BOOL = _Check("true or false", _convert_bool)
+_VECTOR = _Check("a list of 2 numbers [x, y]", _convert_vector)
+_POSITIVE = _number(0.0, lo_open=True)
+_NON_NEGATIVE = _number(0.0)
+_ANY_NUMBER = _number()
+_COUNT = _integer(1)
+_SIDES = _integer(MIN_SIDES, MAX_SIDES)
+
+
+def _convert_packing_fraction(value: Any) -> float:
+    x = _as_float(value)
+    if x <= 0.0:
+        raise _Reject
+    if x > MAX_PACKING_FRACTION:
+        raise _Reject(
+            f"sample cannot fit its box: packing_fraction {_fmt(x)} is above "
+            f"{_fmt(MAX_PACKING_FRACTION)}, the densest loose packing the generator places; "
+            f"allowed (0, {_fmt(MAX_PACKING_FRACTION)}]"
+        )
+    return x
+
+
+def _convert_wall_mass(value: Any) -> float | None:
+    if value == "auto" and isinstance(value, str):
+        return None
+    return _POSITIVE.convert(value)
+
+
+def _convert_sample_angle(value: Any) -> float | None:
+    if value == "random" and isinstance(value, str):
+        return None
+    return _as_float(value)
+
+
+_PACKING_FRACTION = _Check(
+    f"a number in (0, {_fmt(MAX_PACKING_FRACTION)}]", _convert_packing_fraction
+)
+_WALL_MASS = _Check("auto or a number > 0 (kg)", _convert_wall_mass)
+_SAMPLE_ANGLE = _Check("random or a number (radians)", _convert_sample_angle)
+
+
+# --- mappings and lists ----------------------------------------------------------
+def _join(path: str, key: Any) -> str:
+    return f"{path}.{key}" if path else str(key)
+
+
+class _Section:
+    """A mapping at ``path`` whose keys are all in ``allowed``."""
+
+    def __init__(self, value: Any, path: str, allowed: Sequence[str], context: str = "") -> None:
+        if not isinstance(value, Mapping):
+            raise ConfigError(
+                path, f"must be a mapping with keys {', '.join(allowed)}, got {_describe(value)}"
+            )
+        for key in value:
+            if key not in allowed:
+                raise ConfigError(
+                    _join(path, key), f"unknown key{context}; allowed keys: {', '.join(allowed)}"
+                )
+        self.data = value
+        self.path = path
+
+    def given(self, key: str) -> bool:
+        """The key is present (and not null)."""
+        return self.data.get(key) is not None
+
+    def at(self, key: str) -> str:
+        return _join(self.path, key)
+
+    def get(self, key: str, check: _Check, default: Any = _REQUIRED) -> Any:
+        """The checked value; ``default`` if absent (or null when the default is None)."""
+        if key not in self.data:
+            if default is _REQUIRED:
+                raise ConfigError(self.at(key), f"missing required key; expected {check.expects}")
+            return default
+        value = self.data[key]
+        if value is None and default is None:
+            return None
+        return check(value, self.at(key))
+
+
+def _items(value: Any, path: str, what: str, nonempty: bool = True) -> list[Any]:
+    if not isinstance(value, (list, tuple)) or (nonempty and not value):
+        kind = "a non-empty list" if nonempty else "a list"
+        raise ConfigError(path, f"must be {kind} of {what}, got {_describe(value)}")
+    return list(value)
+
+
+def _section_of(top: _Section, key: str, allowed: Sequence[str], required: bool) -> _Section:
+    if key not in top.data:
+        if required:
+            raise ConfigError(
+                key, f"missing required key; expected a mapping with keys {', '.join(allowed)}"
+            )
+        return _Section({}, key, allowed)
+    return _Section(top.data[key], key, allowed)
+
+
+# --- sections ----------------------------------------------------------------------
+def _parse_friction(top: _Section) -> Friction:
+    s = _section_of(top, "friction", FRICTION_KEYS, required=True)
+    return Friction(
+        grain_grain=s.get("grain_grain", _NON_NEGATIVE),
+        grain_wall=s.get("grain_wall", _NON_NEGATIVE),
+    )
+
+
+def _parse_drive(value: Any, path: str) -> Drive:
+    s = _Section(value, path, DRIVE_KEYS)
+    given = [key for key in DRIVE_KEYS if s.given(key)]
+    if len(given) != 1:
+        raise ConfigError(
+            path,
+            "must have exactly one of velocity: [vx, vy] (m/s) or force: F (N), "
+            f"got {', '.join(given) if given else 'neither'}",
+        )
+    if given[0] == "velocity":
+        return Drive(velocity=s.get("velocity", _VECTOR))
+    return Drive(force=s.get("force", _ANY_NUMBER))
+
+
+def _parse_walls(value: Any) -> tuple[WallSpec, ...]:
+    walls: list[WallSpec] = []
+    names: dict[str, int] = {}
+    for i, item in enumerate(_items(value, "walls", "walls (mappings)", nonempty=False)):
+        path = f"walls[{i}]"
+        s = _Section(item, path, WALL_KEYS)
+        name = s.get("name", _STRING)
+        if name in names:
+            raise ConfigError(
+                s.at("name"),
+                f"duplicate wall name {name!r} (also walls[{names[name]}]); "
+                "wall names must be unique",
+            )
+        names[name] = i
+        point = s.get("point", _VECTOR)
+        nx, ny = s.get("normal", _VECTOR)
+        length = math.hypot(nx, ny)
+        if length == 0.0 or not math.isfinite(length):
+            raise ConfigError(s.at("normal"), f"must be a non-zero vector [nx, ny], got {[nx, ny]}")
+        drive = _parse_drive(s.data["drive"], s.at("drive")) if s.given("drive") else None
+        mass = None
+        if drive is not None and drive.force is not None:
+            if not s.given("mass"):
+                raise ConfigError(
+                    s.at("mass"),
+                    "missing required key: a wall with drive: {force: ...} needs mass, "
+                    "a number > 0 (kg)",
+                )
+            mass = s.get("mass", _POSITIVE)
+        elif "mass" in s.data:
+            raise ConfigError(
+                s.at("mass"),
+                "mass is only used with drive: {force: ...}; remove it, or give the wall "
+                "a force drive",
+            )
+        walls.append(WallSpec(name, point, (nx / length, ny / length), drive, mass))
+    return tuple(walls)
+
+
+def _parse_sides(s: _Section, shape: str) -> int:
+    if shape == "polygon":
+        return s.get("sides", _SIDES)
+    if "sides" in s.data:
+        raise ConfigError(
+            s.at("sides"), "not allowed with shape: disk; sides is only used with shape: polygon"
+        )
+    return 0
+
+
+def _wall_distance(body: BodySpec, wall: WallSpec) -> float:
+    """Signed distance of the body's farthest point past the wall line (< 0: overlap)."""
+    (x, y), (px, py), (nx, ny) = body.position, wall.point, wall.normal
+    radius = 0.5 * body.diameter
+    if body.shape == "disk":
+        return (x - px) * nx + (y - py) * ny - radius
+    step = 2.0 * math.pi / body.sides
+    return min(
+        (x + radius * math.cos(body.angle + step * k) - px) * nx
+        + (y + radius * math.sin(body.angle + step * k) - py) * ny
+        for k in range(body.sides)
+    )
+
+
+def _parse_bodies(value: Any, walls: tuple[WallSpec, ...]) -> tuple[BodySpec, ...]:
+    bodies: list[BodySpec] = []
+    for i, item in enumerate(_items(value, "bodies", "bodies (mappings)")):
+        path = f"bodies[{i}]"
+        s = _Section(item, path, BODY_KEYS)
+        shape = s.get("shape", _choice(SHAPES))
+        body = BodySpec(
+            shape=shape,
+            sides=_parse_sides(s, shape),
+            diameter=s.get("diameter", _POSITIVE),
+            position=s.get("position", _VECTOR),
+            angle=s.get("angle", _ANY_NUMBER, DEFAULT_BODY_ANGLE),
+            velocity=s.get("velocity", _VECTOR, DEFAULT_BODY_VELOCITY),
+            omega=s.get("omega", _ANY_NUMBER, DEFAULT_BODY_OMEGA),
+        )
+        for w, wall in enumerate(walls):
+            distance = _wall_distance(body, wall)
+            if distance < -WALL_OVERLAP_TOLERANCE * body.diameter:
+                raise ConfigError(
+                    path,
+                    f"{shape} overlaps wall {wall.name!r} (walls[{w}]) by {-distance:.3g} m; "
+                    "a body must lie entirely on the side the wall's normal points to",
+                )
+        bodies.append(body)
+    return tuple(bodies)
+
+
+def _parse_sample(value: Any) -> SampleSpec:
+    s = _Section(value, "sample", SAMPLE_KEYS)
+    shape = s.get("shape", _choice(SHAPES))
+    sides = _parse_sides(s, shape)
+    count = s.get("count", _COUNT)
+    if "size_classes" not in s.data:
+        raise ConfigError(
+            s.at("size_classes"),
+            "missing required key; expected a non-empty list of {diameter: d, fraction: f}",
+        )
+    classes = []
+    what = "size classes {diameter: d, fraction: f}"
+    for k, item in enumerate(_items(s.data["size_classes"], s.at("size_classes"), what)):
+        c = _Section(item, f"sample.size_classes[{k}]", SIZE_CLASS_KEYS)
+        classes.append(
+            SizeClass(
+                diameter=c.get("diameter", _POSITIVE),
+                fraction=c.get("fraction", _number(0.0, 1.0, lo_open=True)),
+            )
+        )
+    total = math.fsum(c.fraction for c in classes)
+    if abs(total - 1.0) > FRACTION_SUM_TOLERANCE:
+        raise ConfigError(
+            s.at("size_classes"),
+            f"fractions (by number) must sum to 1 within {FRACTION_SUM_TOLERANCE:g}, "
+            f"got {total:.9g}",
+        )
+    return SampleSpec(
+        shape=shape,
+        sides=sides,
+        count=count,
+        size_classes=tuple(classes),
+        aspect_ratio=s.get("aspect_ratio", _POSITIVE, DEFAULT_ASPECT_RATIO),
+        packing_fraction=s.get("packing_fraction", _PACKING_FRACTION, DEFAULT_PACKING_FRACTION),
+        wall_mass=s.get("wall_mass", _WALL_MASS, None),
+        angle=s.get("angle", _SAMPLE_ANGLE, None),
+    )
+
+
+def _parse_solver(top: _Section) -> SolverSpec:
+    s = _section_of(top, "solver", SOLVER_KEYS, required=True)
+    return SolverSpec(
+        dt=s.get("dt", _POSITIVE),
+        tolerance=s.get("tolerance", _POSITIVE, DEFAULT_TOLERANCE),
+        max_iterations=s.get("max_iterations", _COUNT, DEFAULT_MAX_ITERATIONS),
+        theta=s.get("theta", _number(0.5, 1.0), DEFAULT_THETA),
+        norm=s.get("norm", _choice(NORMS), DEFAULT_NORM),
+        alert=s.get("alert", _POSITIVE, None),
+        verlet_skin=s.get("verlet_skin", _NON_NEGATIVE, None),
+    )
+
+
+def _parse_isotropic_until(s: _Section) -> Until:
+    u = _Section(s.data["until"] if s.given("until") else {}, s.at("until"), ISOTROPIC_UNTIL_KEYS)
+    return Until(
+        kinetic_energy=u.get("kinetic_energy", _POSITIVE, DEFAULT_KINETIC_ENERGY),
+        stress_error=u.get("stress_error", _POSITIVE, DEFAULT_STRESS_ERROR),
+        checks=u.get("checks", _COUNT, DEFAULT_CHECKS),
+        check_every=u.get("check_every", _COUNT, DEFAULT_CHECK_EVERY),
+    )
+
+
+def _parse_biaxial_until(s: _Section) -> Until:
+    path = s.at("until")
+    allowed = "exactly one of eq (shear strain > 0), e1 (axial strain > 0) or duration (s > 0)"
+    if "until" not in s.data:
+        raise ConfigError(path, f"missing required key; expected a mapping with {allowed}")
+    u = _Section(s.data["until"], path, BIAXIAL_UNTIL_KEYS)
+    given = [key for key in BIAXIAL_UNTIL_KEYS if u.given(key)]
+    if len(given) != 1:
+        raise ConfigError(
+            path, f"must have {allowed}, got {', '.join(given) if given else 'none of them'}"
+        )
+    return Until(**{given[0]: u.get(given[0], _POSITIVE)})
+
+
+def _parse_stage(item: Any, path: str, generated: bool) -> StageSpec:
+    if not isinstance(item, Mapping):
+        raise ConfigError(
+            path, f"must be a mapping with keys name, kind, ..., got {_describe(item)}"
+        )
+    if "kind" not in item:
+        raise ConfigError(
+            _join(path, "kind"), f"missing required key; expected one of {', '.join(STAGE_KINDS)}"
+        )
+    kind = _choice(STAGE_KINDS)(item["kind"], _join(path, "kind"))
+    if kind != "free" and not generated:
+        raise ConfigError(
+            _join(path, "kind"),
+            f"a {kind} stage needs a generated sample (sample:); with explicit bodies the "
+            "allowed kind is: free",
+        )
+    s = _Section(item, path, STAGE_KEYS[kind], context=f" for kind: {kind}")
+    name = s.get("name", _STRING)
+    every = s.get("every", _COUNT, None)
+    if kind == "free":
+        return StageSpec(name, kind, duration=s.get("duration", _POSITIVE), every=every)
+    if kind == "isotropic":
+        return StageSpec(
+            name,
+            kind,
+            confining_stress=s.get("confining_stress", _POSITIVE),
+            max_duration=s.get("max_duration", _POSITIVE, DEFAULT_ISOTROPIC_MAX_DURATION),
+            until=_parse_isotropic_until(s),
+            every=every,
+        )
+    return StageSpec(
+        name,
+        kind,
+        confining_stress=s.get("confining_stress", _POSITIVE),
+        velocity=s.get("velocity", _POSITIVE, DEFAULT_BIAXIAL_VELOCITY),
+        max_duration=s.get("max_duration", _POSITIVE, None),
+        until=_parse_biaxial_until(s),
+        every=every,
+    )
+
+
+def _parse_stages(top: _Section, generated: bool) -> tuple[StageSpec, ...]:
+    if "stages" not in top.data:
+        raise ConfigError(
+            "stages", "missing required key; expected a non-empty list of stages {name, kind, ...}"
+        )
+    stages: list[StageSpec] = []
+    names: dict[str, int] = {}
+    for i, item in enumerate(_items(top.data["stages"], "stages", "stages {name, kind, ...}")):
+        stage = _parse_stage(item, f"stages[{i}]", generated)
+        if stage.name in names:
+            raise ConfigError(
+                f"stages[{i}].name",
+                f"duplicate stage name {stage.name!r} (also stages[{names[stage.name]}]); "
+                "stage names must be unique",
+            )
+        names[stage.name] = i
+        stages.append(stage)
+    return tuple(stages)
+
+
+def _parse_output(top: _Section) -> OutputSpec:
+    s = _section_of(top, "output", OUTPUT_KEYS, required=False)
+    return OutputSpec(
+        every=s.get("every", _COUNT, DEFAULT_OUTPUT_EVERY),
+        contacts=s.get("contacts", _BOOL, True),
+        bodies=s.get("bodies", _BOOL, True),
+        walls=s.get("walls", _BOOL, True),
+    )
+
+
+# --- public API ----------------------------------------------------------------------
+def parse_config(data: Any, text: str = "", *, source: str = "") -> Config:
+    """Validate a loaded config mapping completely and return it parsed.
+
+    ``text`` is kept as ``Config.text`` (the config as given); when empty, a YAML
+    dump of ``data`` stands in for it. ``source`` is the file it came from.
+    Raises :class:`ConfigError` on the first problem.
+    """
+    if not isinstance(data, Mapping):
+        raise ConfigError(
+            "",
+            f"a config must be a YAML mapping (key: value lines with keys such as "
+            f"{', '.join(TOP_KEYS)}), got {_describe(data)}",
+        )
+    top = _Section(data, "", TOP_KEYS)
+    name = top.get("name", _STRING)
+    seed = top.get("seed", _integer(0), DEFAULT_SEED)
+    gravity = top.get("gravity", _VECTOR, DEFAULT_GRAVITY)
+    density = top.get("density", _POSITIVE)
+    friction = _parse_friction(top)
+
+    has_bodies, has_sample = "bodies" in data, "sample" in data
+    if has_bodies and has_sample:
+        raise ConfigError(
+            "sample",
+            "not allowed together with bodies; give exactly one of bodies (explicit bodies) "
+            "or sample (a generated sample)",
+        )
+    if not has_bodies and not has_sample:
+        raise ConfigError(
+            "",
+            "missing bodies or sample; give exactly one of bodies (explicit bodies) "
+            "or sample (a generated sample)",
+        )
+    walls: tuple[WallSpec, ...] = ()
+    bodies: tuple[BodySpec, ...] | None = None
+    sample: SampleSpec | None = None
+    if has_sample:
+        if "walls" in data:
+            raise ConfigError(
+                "walls",
+                "not allowed with sample: a generated sample makes its own four walls "
+                f"({', '.join(GENERATED_WALL_NAMES)}); walls are only allowed with bodies",
+            )
+        sample = _parse_sample(data["sample"])
+    else:
+        walls = _parse_walls(data["walls"]) if "walls" in data else ()
+        bodies = _parse_bodies(data["bodies"], walls)
+
+    solver = _parse_solver(top)
+    stages = _parse_stages(top, generated=has_sample)
+    output = _parse_output(top)
+    if not text:
+        text = yaml.safe_dump(_plain(data), sort_keys=False)
+    return Config(
+        name=name,
+        seed=seed,
+        gravity=gravity,
+        density=density,
+        friction=friction,
+        walls=walls,
+        bodies=bodies,
+        sample=sample,
+        solver=solver,
+        stages=stages,
+        output=output,
+        text=text,
+        source=source,
+    )
+
+
+def load_yaml(text: str) -> Any:
+    """YAML text -> Python data, with cdsim's loader (see the module docstring).
+
+    Raises :class:`ConfigError` (path "") with the line of a syntax error.
+    """
+    try:
+        return yaml.load(text, Loader=_Loader)  # a SafeLoader subclass: safe
+    except yaml.MarkedYAMLError as error:
+        mark = error.problem_mark or error.context_mark
+        problem = error.problem or error.context or "invalid YAML"
+        if error.context and error.problem:
+            problem = f"{problem} ({error.context})"
+        where = f"line {mark.line + 1}: " if mark is not None else ""
+        column = f" (column {mark.column + 1})" if mark is not None else ""
+        raise ConfigError("", f"{where}invalid YAML: {problem}{column}") from None
+    except yaml.reader.ReaderError as error:
+        raise ConfigError(
+            "",
+            f"not a YAML text file: unacceptable character #x{error.character:04x} at "
+            f"position {error.position}",
+        ) from None
+    except yaml.YAMLError as error:
+        raise ConfigError("", f"invalid YAML: {error}") from None
+
+
+def parse_text(text: str, source: str = "") -> Config:
+    """Validate and parse config text (kept as ``Config.text``); raises :class:`ConfigError`."""
+    needs = "a config is a YAML mapping with at least name, density, friction, bodies or sample, "
+    needs += "solver and stages"
+    if not text.strip():
+        raise ConfigError("", f"empty file; {needs}")
+    data = load_yaml(text)
+    if data is None:
+        raise ConfigError("", f"empty config (only comments); {needs}")
+    return parse_config(data, text, source=source)
+
+
+def load_config(path: str | os.PathLike[str]) -> Config:
+    """Read, validate and parse a config file; raises :class:`ConfigError`."""
+    file = Path(path)
+    try:
+        raw = file.read_bytes()
+    except FileNotFoundError:
+        raise ConfigError("", f"no such config file: {file}") from None
+    except IsADirectoryError:
+        raise ConfigError("", f"{file} is a directory, not a config file") from None
+    except OSError as error:
+        raise ConfigError(
+            "", f"cannot read config file {file}: {error.strerror or error}"
+        ) from None
+    if b"\x00" in raw:
+        raise ConfigError(
+            "", "not a text file (it contains NUL bytes); a config is a YAML text file"
+        )
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ConfigError(
+            "",
+            f"not a text file (byte {error.start} is not UTF-8); a config is a YAML text file",
+        ) from None
+    return parse_text(text, source=str(path))
+
+
+def config_hash(config: Config) -> str:
+    """sha256 (hex) of the canonical JSON of the parsed config, without text and source."""
+    data = dataclasses.asdict(config)
+    del data["text"], data["source"]
+    blob = json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(blob.encode("utf-8")).hexdigest()
+
+
+# --- YAML ----------------------------------------------------------------------------
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that refuses duplicate keys and reads 1e-3 as a float."""
+
+    def construct_mapping(self, node: yaml.Node, deep: bool = False) -> dict[Any, Any]:
+        if isinstance(node, yaml.MappingNode):
+            seen: set[Any] = set()
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    duplicate = key in seen
+                except TypeError:  # unhashable: the base class reports it
+                    continue
+                if duplicate:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"duplicate key {key!r}", key_node.start_mark
+                    )
+                seen.add(key)
+        return super().construct_mapping(node, deep)
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+
+def _plain(value: Any) -> Any:
+    """Mappings and sequences as dicts and lists, for a YAML dump."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+__all__ = [
+    "BodySpec",
+    "Config",
+    "ConfigError",
+    "Drive",
+    "Friction",
+    "OutputSpec",
+    "SampleSpec",
+    "SizeClass",
+    "SolverSpec",
+    "StageSpec",
+    "Until",
+    "WallSpec",
+    "config_hash",
+    "load_config",
+    "load_yaml",
+    "parse_config",
+    "parse_text",
+]
