@@ -44,8 +44,10 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
       size_classes               non-empty list of {diameter > 0 m,      R
                                  fraction in (0, 1] by number}, sum 1 +- 1e-6
       aspect_ratio               number > 0, box h/l                     2.0
-      packing_fraction           (0, 0.7], solid fraction of the loose   0.5
-                                 generated packing (sizes the box)
+      packing_fraction           (0, max], solid fraction of the loose   densest
+                                 generated packing (sizes the box); max is
+                                 mean grain area / (1.02 d_max)^2 (the
+                                 generator's densest square lattice)
       wall_mass                  auto | number > 0, kg                   auto
       angle                      random | number, rad (polygons)         random
     solver                       mapping                                 R
@@ -111,7 +113,7 @@ DEFAULT_BODY_ANGLE = 0.0  # rad
 DEFAULT_BODY_VELOCITY = (0.0, 0.0)  # m/s
 DEFAULT_BODY_OMEGA = 0.0  # rad/s
 DEFAULT_ASPECT_RATIO = 2.0  # box height / width
-DEFAULT_PACKING_FRACTION = 0.5  # solid fraction of the loose generated packing
+DEFAULT_PACKING_FRACTION = None  # loose generated packing: None = the densest lattice
 DEFAULT_TOLERANCE = 1.666e-4  # NLGS convergence criterion (dimensionless)
 DEFAULT_MAX_ITERATIONS = 10000
 DEFAULT_THETA = 0.5
@@ -235,7 +237,7 @@ class SampleSpec:
     count: int  # number of grains
     size_classes: tuple[SizeClass, ...]
     aspect_ratio: float = DEFAULT_ASPECT_RATIO  # box height / width
-    packing_fraction: float = DEFAULT_PACKING_FRACTION  # loose generated packing
+    packing_fraction: float | None = DEFAULT_PACKING_FRACTION  # loose packing; None: densest
     wall_mass: float | None = None  # kg per wall; None: auto
     angle: float | None = None  # rad, polygon orientation; None: random
 
@@ -684,16 +686,41 @@ def _parse_sample(value: Any) -> SampleSpec:
             f"fractions (by number) must sum to 1 within {FRACTION_SUM_TOLERANCE:g}, "
             f"got {total:.9g}",
         )
+    packing = s.get("packing_fraction", _PACKING_FRACTION, DEFAULT_PACKING_FRACTION)
+    if packing is not None:
+        densest = _densest_lattice_fraction(shape, sides, classes)
+        if packing > densest:
+            raise ConfigError(
+                s.at("packing_fraction"),
+                f"sample cannot fit its box: packing_fraction {_fmt(packing)} is above "
+                f"{densest:.4f}, the densest loose packing the generator places for these "
+                f"size classes (square lattice of pitch 1.02 x the largest diameter); "
+                f"allowed (0, {densest:.4f}]",
+            )
     return SampleSpec(
         shape=shape,
         sides=sides,
         count=count,
         size_classes=tuple(classes),
         aspect_ratio=s.get("aspect_ratio", _POSITIVE, DEFAULT_ASPECT_RATIO),
-        packing_fraction=s.get("packing_fraction", _PACKING_FRACTION, DEFAULT_PACKING_FRACTION),
+        packing_fraction=packing,
         wall_mass=s.get("wall_mass", _WALL_MASS, None),
         angle=s.get("angle", _SAMPLE_ANGLE, None),
     )
+
+
+def _densest_lattice_fraction(shape: str, sides: int, classes: list[SizeClass]) -> float:
+    """Solid fraction of the generator's densest lattice: mean area / (1.02 d_max)^2."""
+
+    def area(d: float) -> float:
+        r = 0.5 * d
+        if shape == "disk":
+            return math.pi * r * r
+        return 0.5 * sides * r * r * math.sin(2.0 * math.pi / sides)
+
+    mean_area = math.fsum(c.fraction * area(c.diameter) for c in classes)
+    dmax = max(c.diameter for c in classes)
+    return mean_area / (1.02 * dmax) ** 2
 
 
 def _parse_solver(top: _Section) -> SolverSpec:

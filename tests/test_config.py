@@ -185,7 +185,7 @@ def test_defaults_generated_sample() -> None:
         SizeClass(0.0375, 0.34),
         SizeClass(0.05, 0.16),
     )
-    assert (sample.aspect_ratio, sample.packing_fraction) == (2.0, 0.5)
+    assert (sample.aspect_ratio, sample.packing_fraction) == (2.0, None)
     assert sample.wall_mass is None and sample.angle is None  # auto, random
     compact, shear = config.stages
     assert compact.max_duration == 20.0
@@ -202,7 +202,7 @@ def test_defaults_generated_sample() -> None:
 
 def test_explicit_values_generated_sample() -> None:
     data = _mutated("sample", "sample.wall_mass", 12.5)
-    data["sample"].update(angle=0.1, aspect_ratio=1.5, packing_fraction=0.7)
+    data["sample"].update(angle=0.1, aspect_ratio=1.5, packing_fraction=0.25)
     data["stages"][0].update(
         max_duration=5, every=3, until={"kinetic_energy": 1e-5, "checks": 2, "check_every": 7}
     )
@@ -212,7 +212,7 @@ def test_explicit_values_generated_sample() -> None:
     )
     config = parse_config(data)
     assert (config.sample.wall_mass, config.sample.angle) == (12.5, 0.1)
-    assert config.sample.packing_fraction == 0.7
+    assert config.sample.packing_fraction == 0.25
     compact, shear, hold = config.stages
     assert compact.until == Until(kinetic_energy=1e-5, stress_error=0.01, checks=2, check_every=7)
     assert (compact.every, compact.max_duration) == (3, 5.0)
@@ -450,6 +450,8 @@ BAD = [
      ["fractions (by number) must sum to 1 within 1e-06, got 0.9"]),
     ("sample", "sample.packing_fraction", 0.9, "sample.packing_fraction",
      ["sample cannot fit its box", "allowed (0, 0.7]"]),
+    ("sample", "sample.packing_fraction", 0.5, "sample.packing_fraction",
+     ["sample cannot fit its box", "densest loose packing", "allowed (0, 0.2"]),
     ("sample", "sample.packing_fraction", 0, "sample.packing_fraction",
      ["must be a number in (0, 0.7], got 0"]),
     ("sample", "sample.packing_fraction", "loose", "sample.packing_fraction", ["in (0, 0.7]"]),

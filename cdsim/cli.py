@@ -1,0 +1,120 @@
+"""The command line: parses and delegates, no physics.
+
+Exit status (contract): 0 success; 2 bad usage or an invalid config (message
+on stderr naming the key path, what is wrong and what is allowed; nothing is
+written); 1 a failure while running.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from . import __version__
+
+
+def _load(config_path: str):  # noqa: ANN202
+    from .config import ConfigError, load_config
+
+    try:
+        return load_config(config_path)
+    except ConfigError as e:
+        click.echo(f"error: {config_path}: {e}", err=True)
+        sys.exit(2)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="cdsim")
+def main() -> None:
+    """cdsim: 2D Contact Dynamics (Moreau-Jean, NLGS) for granular media."""
+
+
+@main.command()
+@click.argument("config", type=click.Path(dir_okay=False))
+def check(config: str) -> None:
+    """Validate CONFIG.yaml without running it."""
+    cfg = _load(config)
+    kind = "generated sample" if cfg.sample is not None else f"{len(cfg.bodies)} bodies"
+    click.echo(f"{config}: valid ({kind}, {len(cfg.stages)} stages)")
+
+
+@main.command()
+@click.argument("config", type=click.Path(dir_okay=False))
+@click.option("-o", "--out", type=click.Path(dir_okay=False), default=None,
+              help="Run file to write (default runs/<config stem>.h5).")  # fmt: skip
+@click.option("--resume", is_flag=True, help="Continue an interrupted run from its last record.")
+@click.option("--force", is_flag=True, help="Overwrite an existing run file.")
+@click.option("--quiet", is_flag=True, help="Print nothing but errors.")
+def run(config: str, out: str | None, resume: bool, force: bool, quiet: bool) -> None:
+    """Run every stage of CONFIG.yaml into one HDF5 run file."""
+    cfg = _load(config)
+    if resume and force:
+        click.echo("error: --resume and --force exclude each other", err=True)
+        sys.exit(2)
+    path = Path(out) if out else Path("runs") / f"{Path(config).stem}.h5"
+    if path.exists() and not (resume or force):
+        click.echo(f"error: {path} exists; use --force to overwrite or --resume to continue",
+                   err=True)  # fmt: skip
+        sys.exit(2)
+    if resume and not path.exists():
+        click.echo(f"error: {path}: no run file to resume", err=True)
+        sys.exit(2)
+    from .run import run_config
+    from .runfile import RunFileError
+
+    try:
+        run_config(cfg, path, resume=resume, force=force, quiet=quiet)
+    except RunFileError as e:
+        click.echo(f"error: {e}", err=True)
+        sys.exit(2 if resume else 1)
+    except Exception as e:  # a failure while running: say what and where, exit 1
+        click.echo(f"error: run failed: {type(e).__name__}: {e}", err=True)
+        sys.exit(1)
+    if not quiet:
+        click.echo(f"wrote {path}")
+
+
+@main.command()
+@click.argument("runfile", type=click.Path(dir_okay=False))
+@click.option("-o", "--out", type=click.Path(file_okay=False), default=None,
+              help="Output directory (default <run stem>-analysis/).")  # fmt: skip
+def analyze(runfile: str, out: str | None) -> None:
+    """Reduce RUN.h5 to CSV tables (curves.csv, polar.csv, force_pdf.csv)."""
+    from .analysis import analyze_run
+    from .runfile import RunFileError, read_run
+
+    path = Path(runfile)
+    outdir = Path(out) if out else path.with_name(f"{path.stem}-analysis")
+    try:
+        with read_run(path) as r:
+            written = analyze_run(r, outdir)
+    except (RunFileError, FileNotFoundError, OSError) as e:
+        click.echo(f"error: {e}", err=True)
+        sys.exit(2)
+    for p in written.values() if isinstance(written, dict) else written:
+        click.echo(f"wrote {p}")
+
+
+@main.command()
+@click.argument("runfiles", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option("-o", "--out", type=click.Path(file_okay=False), default="figures",
+              help="Output directory for the PNG figures.")  # fmt: skip
+def figures(runfiles: tuple[str, ...], out: str) -> None:
+    """Draw the study's seven figures from one or more run files (overlaid)."""
+    from .figures import make_figures
+    from .runfile import RunFileError, read_run
+
+    try:
+        runs = [read_run(p) for p in runfiles]
+    except (RunFileError, FileNotFoundError, OSError) as e:
+        click.echo(f"error: {e}", err=True)
+        sys.exit(2)
+    labels = [Path(p).stem for p in runfiles]
+    for p in make_figures(runs, out, labels=labels):
+        click.echo(f"wrote {p}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,407 @@
+"""A whole run: config -> scene -> stages -> run file, resumable.
+
+Contract: :func:`run_config` builds the scene of a validated
+:class:`cdsim.config.Config` (explicit bodies and walls, or a generated box
+sample with four walls left, right, bottom, top), runs its stages in order,
+each continuing from the last state of the previous one, and appends a record
+to the HDF5 run file on every ``every``-th step of a stage and on its last
+step. Each record holds the step row, the tables the config's ``output`` asks
+for (contacts, bodies, walls) and the full engine state, so that ``resume``
+continues from the last complete record and reproduces bit for bit what an
+uninterrupted run writes. A SIGINT (Ctrl-C) stops at the end of the current
+step; the file then holds every record written so far.
+
+Contact tables are on the configuration where the contacts were detected
+(x_m = x + (1 - theta) h v, i.e. x+ - theta h v+); their branch vectors use
+the centres of that configuration, so sum f (x) l is the stress of the step.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .config import Config, config_hash
+from .contacts import KIND_NAMES
+from .generate import generate_sample
+from .model import WALL_FIXED, WALL_FORCE, WALL_VELOCITY, Data, Model, make_data, make_model
+from .shapes import SHAPE_NAMES, body_area
+from .stages import (
+    BOX_NORMALS,
+    BOX_WALLS,
+    Progress,
+    StageState,
+    run_stage,
+    stage_model,
+    start_stage,
+)
+
+UNITS = {
+    "time": "s", "x": "m", "y": "m", "angle": "rad", "vx": "m/s", "vy": "m/s",
+    "omega": "rad/s", "fn": "N", "ft": "N", "fx": "N", "fy": "N", "gap": "m", "lx": "m",
+    "ly": "m", "diameter": "m", "mass": "kg", "inertia": "kg m^2", "stress": "N/m (= Pa)",
+    "kinetic_energy": "J", "width": "m", "height": "m", "force": "N", "thickness": "1 m",
+}  # fmt: skip
+INERTIA_FORM = "I = (de1/dt) <d> sqrt(rho/p) (GDR MiDi; <d> mean diameter by number)"
+WALL_MASS_FACTOR = 10.0  # auto wall mass: 10 x density x side length x <d>
+# cdsim.config parses the YAML; run files store its text as given.
+
+
+@dataclass
+class Scene:
+    """A built scene: the base model (walls as configured) and the initial state."""
+
+    model: Model
+    data: Data
+    wall_mass: np.ndarray  # kg, the masses box stages give their force-driven walls
+    loose_solid_fraction: float
+    mean_diameter: float  # m, by number
+
+
+def build_scene(config: Config) -> Scene:
+    """Model and initial Data of a config (explicit bodies or a generated sample)."""
+    solver = config.solver
+    common = dict(
+        density=config.density, mu_grain=config.friction.grain_grain,
+        mu_wall=config.friction.grain_wall, gravity=config.gravity, dt=solver.dt,
+        theta=solver.theta, tolerance=solver.tolerance, max_iterations=solver.max_iterations,
+        norm=solver.norm, alert=solver.alert, skin=solver.verlet_skin,
+    )  # fmt: skip
+    if config.sample is not None:
+        sp = config.sample
+        s = generate_sample(
+            shape=sp.shape, sides=sp.sides, count=sp.count,
+            diameters=[c.diameter for c in sp.size_classes],
+            fractions=[c.fraction for c in sp.size_classes], aspect_ratio=sp.aspect_ratio,
+            packing_fraction=sp.packing_fraction, seed=config.seed, angle=sp.angle,
+        )  # fmt: skip
+        model = make_model(shape=s.shape, sides=s.sides, diameter=s.diameter,
+                           wall_name=BOX_WALLS, wall_normal=BOX_NORMALS, **common)  # fmt: skip
+        data = make_data(model, x=s.x, y=s.y, angle=s.angle,
+                         wall_point=[[0, 0], [s.width, 0], [0, 0], [0, s.height]])  # fmt: skip
+        dmean = float(np.mean(s.diameter))
+        if sp.wall_mass is None:
+            sides = np.array([s.height, s.height, s.width, s.width])
+            wall_mass = WALL_MASS_FACTOR * config.density * dmean * sides
+        else:
+            wall_mass = np.full(4, float(sp.wall_mass))
+        return Scene(model, data, wall_mass, s.solid_fraction, dmean)
+    bodies = config.bodies
+    shape = np.array([SHAPE_NAMES.index(b.shape) for b in bodies], np.int8)
+    walls = config.walls
+    modes, masses, vel, force = [], [], [], []
+    for w in walls:
+        if w.drive is None:
+            modes.append(WALL_FIXED)
+            masses.append(0.0)
+            vel.append((0.0, 0.0))
+            force.append(0.0)
+        elif w.drive.force is not None:
+            modes.append(WALL_FORCE)
+            masses.append(w.mass)
+            vel.append((0.0, 0.0))
+            force.append(w.drive.force)
+        else:
+            modes.append(WALL_VELOCITY)
+            masses.append(0.0)
+            vel.append(w.drive.velocity)
+            force.append(0.0)
+    model = make_model(
+        shape=shape, sides=[b.sides for b in bodies], diameter=[b.diameter for b in bodies],
+        wall_name=tuple(w.name for w in walls),
+        wall_normal=np.array([w.normal for w in walls]).reshape(-1, 2),
+        wall_mode=modes, wall_mass=masses, **common,
+    )  # fmt: skip
+    data = make_data(
+        model, x=[b.position[0] for b in bodies], y=[b.position[1] for b in bodies],
+        angle=[b.angle for b in bodies], vx=[b.velocity[0] for b in bodies],
+        vy=[b.velocity[1] for b in bodies], omega=[b.omega for b in bodies],
+        wall_point=np.array([w.point for w in walls]).reshape(-1, 2),
+        wall_velocity=np.array(vel).reshape(-1, 2), wall_force=force,
+    )  # fmt: skip
+    return Scene(model, data, np.asarray(masses, float), float("nan"),
+                 float(np.mean([b.diameter for b in bodies])))  # fmt: skip
+
+
+# --- record content ------------------------------------------------------------------
+def contact_table(model: Model, data: Data) -> dict[str, np.ndarray]:
+    """Contact rows of the last step (contract columns)."""
+    c = data.contacts
+    nc = c.count
+    i = c.i[:nc].astype(np.int32)
+    j = c.j[:nc].astype(np.int32)
+    slot = c.slot[:nc].astype(np.int8)
+    h = model.dt
+    th = model.theta * h
+    # centres on the detection configuration x_m = x+ - theta h v+
+    xm = data.body_x - th * data.body_vx
+    ym = data.body_y - th * data.body_vy
+    jb = np.where(j >= 0, j, 0)
+    lx = np.where(j >= 0, xm[jb] - xm[i], c.x[:nc] - xm[i])
+    ly = np.where(j >= 0, ym[jb] - ym[i], c.y[:nc] - ym[i])
+    ids = np.arange(nc, dtype=np.int64)
+    ids[slot == 1] -= 1
+    return {
+        "i": i, "j": j, "kind": np.asarray(KIND_NAMES)[c.kind[:nc]], "contact": ids,
+        "slot": slot, "x": c.x[:nc].copy(), "y": c.y[:nc].copy(), "nx": c.nx[:nc].copy(),
+        "ny": c.ny[:nc].copy(), "fn": data.contact_rn / h, "ft": data.contact_rt / h,
+        "gap": c.gap[:nc].copy(), "lx": lx, "ly": ly,
+    }  # fmt: skip
+
+
+def body_table(model: Model, data: Data) -> dict[str, np.ndarray]:
+    """Body rows at the end of the step (contract columns)."""
+    return {
+        "x": data.body_x.copy(), "y": data.body_y.copy(), "angle": data.body_angle.copy(),
+        "vx": data.body_vx.copy(), "vy": data.body_vy.copy(), "omega": data.body_omega.copy(),
+        "shape": np.asarray(SHAPE_NAMES)[model.body_shape], "diameter": 2 * model.body_radius,
+        "sides": model.body_sides.copy(), "mass": model.body_mass.copy(),
+    }  # fmt: skip
+
+
+def wall_table(model: Model, data: Data) -> dict[str, np.ndarray]:
+    """Wall rows at the end of the step: position, normal, force on the grains."""
+    return {
+        "name": np.asarray(model.wall_name, dtype=str), "x": data.wall_px.copy(),
+        "y": data.wall_py.copy(), "nx": model.wall_nx.copy(), "ny": model.wall_ny.copy(),
+        "fx": data.wall_reaction[:, 0].copy(), "fy": data.wall_reaction[:, 1].copy(),
+        "vx": data.wall_vx.copy(), "vy": data.wall_vy.copy(), "force": data.wall_force.copy(),
+    }  # fmt: skip
+
+
+STATE_ARRAYS = ("body_x", "body_y", "body_angle", "body_vx", "body_vy", "body_omega",
+                "wall_px", "wall_py", "wall_vx", "wall_vy", "wall_force", "contact_key",
+                "contact_rn", "contact_rt")  # fmt: skip
+
+
+def engine_state(data: Data, stage: StageState) -> dict[str, np.ndarray]:
+    """Everything a resumed run needs to continue bit for bit."""
+    st = {name: np.asarray(getattr(data, name)).copy() for name in STATE_ARRAYS}
+    st["wall_reaction"] = data.wall_reaction.reshape(-1).copy()
+    st["clock"] = np.array([data.time, stage.start_time, stage.h0, stage.l0], np.float64)
+    st["counters"] = np.array(
+        [data.step, stage.index, stage.steps, stage.ok_checks, int(stage.done)], np.int64
+    )
+    return st
+
+
+def restore_state(data: Data, st: dict[str, np.ndarray]) -> StageState:
+    """Load a saved engine state into data; returns the stage progress."""
+    for name in STATE_ARRAYS:
+        setattr(data, name, np.array(st[name], dtype=getattr(data, name).dtype))
+    data.wall_reaction = np.array(st["wall_reaction"], float).reshape(-1, 2)
+    data.time = float(st["clock"][0])
+    c = st["counters"]
+    data.step = int(c[0])
+    data.list_valid = False
+    return StageState(
+        index=int(c[1]), steps=int(c[2]), start_time=float(st["clock"][1]), ok_checks=int(c[3]),
+        h0=float(st["clock"][2]), l0=float(st["clock"][3]), done=bool(c[4]),
+    )  # fmt: skip
+
+
+def step_row(p: Progress, stage_index: int) -> dict:
+    """The steps-table row of a record."""
+    return {
+        "step": p.step, "time": p.time, "stage": p.stage, "stage_kind": p.kind,
+        "stage_index": stage_index, "iterations": p.iterations, "residual": p.residual,
+        "converged": int(p.converged), "n_contacts": p.n_contacts,
+        "kinetic_energy": p.kinetic_energy, "width": p.width, "height": p.height, "e1": p.e1,
+        "e2": p.e2, "eq": p.eq, "sxx_walls": p.sxx_walls, "syy_walls": p.syy_walls,
+        "q_over_p_walls": p.q_over_p_walls, "inertia_number": p.inertia_number,
+    }  # fmt: skip
+
+
+# --- the run ---------------------------------------------------------------------------
+class _Interrupt:
+    """SIGINT -> stop at the end of the current step."""
+
+    def __init__(self) -> None:
+        self.flag = False
+        self._old = None
+
+    def __enter__(self) -> _Interrupt:
+        try:
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        except ValueError:  # not the main thread
+            self._old = None
+        return self
+
+    def _handle(self, signum, frame) -> None:  # noqa: ANN001
+        self.flag = True
+
+    def __exit__(self, *exc) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+
+
+class _Reporter:
+    """Progress lines on the terminal, at most every `interval` seconds."""
+
+    def __init__(self, quiet: bool, stream=None, interval: float = 2.0) -> None:  # noqa: ANN001
+        self.quiet = quiet
+        self.stream = stream or sys.stderr
+        self.interval = interval
+        self.last = -math.inf
+        self.t0 = time.perf_counter()
+        self.mark = None
+
+    def say(self, text: str) -> None:
+        if not self.quiet:
+            print(text, file=self.stream, flush=True)
+
+    def progress(self, p: Progress, stage, force: bool = False) -> None:  # noqa: ANN001
+        now = time.perf_counter()
+        if self.quiet or (not force and now - self.last < self.interval):
+            return
+        eta = ""
+        if self.mark is not None and self.mark[0] == p.stage:
+            dt_wall = now - self.mark[1]
+            frac = _stage_fraction(p, stage)
+            if frac is not None and frac > self.mark[2] and dt_wall > 0:
+                rate = (frac - self.mark[2]) / dt_wall
+                eta = f" eta {_fmt_seconds((1 - frac) / rate)}"
+        else:
+            self.mark = (p.stage, now, _stage_fraction(p, stage) or 0.0)
+        self.last = now
+        strain = f" eq {p.eq:.4f}" if p.kind == "biaxial" else ""
+        self.say(
+            f"[{p.stage}] step {p.step} t {p.time:.4f} s{strain} q/p(walls) "
+            f"{p.q_over_p_walls:.4f} contacts {p.n_contacts} it {p.iterations} "
+            f"res {p.residual:.1e}{eta}"
+        )
+
+
+def _stage_fraction(p: Progress, stage) -> float | None:  # noqa: ANN001
+    u = stage.until
+    if stage.kind == "free":
+        return p.stage_time / stage.duration
+    if stage.kind == "biaxial" and u is not None:
+        if u.eq is not None:
+            return max(0.0, p.eq) / u.eq
+        if u.e1 is not None:
+            return max(0.0, p.e1) / u.e1
+        if u.duration is not None:
+            return p.stage_time / u.duration
+    if stage.max_duration:
+        return p.stage_time / stage.max_duration
+    return None
+
+
+def _fmt_seconds(s: float) -> str:
+    s = int(s)
+    return f"{s // 3600}h{(s % 3600) // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
+
+
+def run_config(
+    config: Config,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    force: bool = False,
+    quiet: bool = False,
+    stop_after: Callable[[Progress], bool] | None = None,
+) -> Path:
+    """Run every stage of config into the run file `out`; returns its path."""
+    from .runfile import RunWriter, read_run
+
+    out = Path(out)
+    scene = build_scene(config)
+    model, data = scene.model, scene.data
+    chash = config_hash(config)
+    rep = _Reporter(quiet)
+    stage_state = StageState()
+    if resume:
+        if not out.exists():
+            raise FileNotFoundError(f"{out}: no run file to resume")
+        writer, n = RunWriter.resume(out, config_hash=chash)
+        if n > 0:
+            with read_run(out) as run:
+                st = run.state(n - 1)
+            stage_state = restore_state(data, st)
+            rep.say(f"resuming {out} after record {n - 1} (step {data.step})")
+        if stage_state.done and stage_state.index == len(config.stages) - 1:
+            writer.close()
+            rep.say("run already complete")
+            return out
+    else:
+        static = {
+            "body_shape": model.body_shape, "body_sides": model.body_sides,
+            "body_diameter": 2 * model.body_radius, "body_mass": model.body_mass,
+            "body_inertia": model.body_inertia, "wall_name": list(model.wall_name),
+        }  # fmt: skip
+        meta = {
+            "cdsim_version": __version__, "name": config.name, "units": UNITS,
+            "stages": [s.name for s in config.stages],
+            "stage_kinds": [s.kind for s in config.stages],
+            "inertia_number": INERTIA_FORM, "loose_solid_fraction": scene.loose_solid_fraction,
+            "mean_diameter": scene.mean_diameter, "n_bodies": model.n_bodies,
+            "grain_area": float(sum(body_area(int(a), int(b), float(r)) for a, b, r in zip(
+                model.body_shape, model.body_sides, model.body_radius))),
+        }  # fmt: skip
+        writer = RunWriter.create(out, config_text=config.text, config_hash=chash, meta=meta,
+                                  static=static, force=force)  # fmt: skip
+    outp = config.output
+    try:
+        with _Interrupt() as intr:
+            first = stage_state.index
+            if stage_state.done:
+                first += 1
+                stage_state = StageState(index=first)
+            for si in range(first, len(config.stages)):
+                spec = config.stages[si]
+                box = spec.kind in ("isotropic", "biaxial")
+                smodel = stage_model(model, spec.kind, scene.wall_mass) if box else model
+                if stage_state.index != si or stage_state.steps == 0:
+                    stage_state = StageState(index=si)
+                    start_stage(smodel, data, spec.kind, stage_state, spec.velocity or 0.0)
+                rep.say(f"stage {si + 1}/{len(config.stages)}: {spec.name} ({spec.kind})")
+
+                def on_record(p: Progress, st: StageState, _m=smodel) -> None:
+                    writer.append(
+                        step_row(p, st.index),
+                        contact_table(_m, data) if outp.contacts else None,
+                        body_table(_m, data) if outp.bodies else None,
+                        wall_table(_m, data) if outp.walls else None,
+                        engine_state(data, st),
+                    )
+                    for w in p.warnings:
+                        rep.say(f"warning: {w}")
+                    rep.progress(p, spec, force=p.last)
+                    if p.last:
+                        rep.say(f"stage {spec.name}: {p.reason} at t = {p.time:.4f} s")
+                    if stop_after is not None and stop_after(p):
+                        intr.flag = True
+
+                u = spec.until
+                run_stage(
+                    smodel, data, name=spec.name, kind=spec.kind, state=stage_state,
+                    every=spec.every or outp.every, on_record=on_record,
+                    duration=spec.duration if spec.kind == "free" else (u.duration if u else None),
+                    confining_stress=spec.confining_stress or 0.0, velocity=spec.velocity or 0.0,
+                    max_duration=spec.max_duration,
+                    until_eq=u.eq if u else None, until_e1=u.e1 if u else None,
+                    kinetic_tol=(u.kinetic_energy if u and u.kinetic_energy else 1e-6),
+                    stress_tol=(u.stress_error if u and u.stress_error else 0.01),
+                    checks=(u.checks if u and u.checks else 10),
+                    check_every=(u.check_every if u and u.check_every else 50),
+                    mean_diameter=scene.mean_diameter, stop_requested=lambda: intr.flag,
+                )  # fmt: skip
+                if intr.flag and not stage_state.done:
+                    rep.say(
+                        f"interrupted at step {data.step}; every record so far is saved. "
+                        f"Continue with: cdsim run {config.source or 'CONFIG.yaml'} -o {out} "
+                        "--resume"
+                    )
+                    break
+    finally:
+        writer.close()
+    return out
