@@ -365,7 +365,7 @@ def run_config(
                     start_stage(smodel, data, spec.kind, stage_state, spec.velocity or 0.0)
                 rep.say(f"stage {si + 1}/{len(config.stages)}: {spec.name} ({spec.kind})")
 
-                def on_record(p: Progress, st: StageState, _m=smodel) -> None:
+                def on_record(p: Progress, st: StageState, _m=smodel, spec=spec) -> None:
                     writer.append(
                         step_row(p, st.index),
                         contact_table(_m, data) if outp.contacts else None,
