@@ -1,0 +1,560 @@
+"""Narrow phase for regular polygons: polygon-polygon, polygon-wall, polygon-disk.
+
+Contract (shared by the three kernels)
+--------------------------------------
+Inputs are flat body arrays over *all* bodies (``body_x``, ``body_y``,
+``body_angle``, ``body_radius`` = circumscribed radius R, ``body_sides`` = n,
+3 <= n <= MAX_SIDES for a polygon) and a candidate list (pairs or body indices)
+from the broad phase. Geometry of a regular polygon (see :mod:`cdsim.shapes`):
+vertex k is at ``c + R u_k`` with ``u_k = (cos(a + 2 pi k/n), sin(a + 2 pi k/n))``,
+edge k joins vertex k to vertex k+1 (counter-clockwise), its outward unit normal
+is ``m_k = (cos(a + pi (2k+1)/n), sin(...))`` and its line is at the apothem
+``R cos(pi/n)`` from the centre.
+
+Outputs are the arrays of a :class:`cdsim.contacts.ContactBuffer` in the order
+of ``ContactBuffer.arrays()``: ``i, j, kind, slot, fa, fb, x, y, nx, ny, gap``.
+A kernel writes the points whose gap is below ``alert`` from row ``start`` on and
+returns the new count, or -1 when a point would not fit (capacity = ``len(out_i)``;
+the rows written so far are then garbage: grow the buffer and call again).
+
+For every point: ``(nx, ny)`` is a unit vector from body i to body j (towards the
+wall for a wall contact), ``gap`` is positive when apart and negative when
+overlapping, ``(x, y)`` lies midway between the two surfaces along the normal.
+
+Kinds and features (all feature values are < FEATURE_BASE = 64):
+
+- vertex index k is encoded as ``k``, edge index k as ``k + 32`` (EDGE).
+- KIND_VERTEX_EDGE (polygon-polygon, one point, slot 0): fa = feature on i and
+  fb = feature on j; the vertex's polygon gets the vertex, the other the edge:
+  ``(vertex, edge + 32)`` when the vertex is on i, ``(edge + 32, vertex)`` when it
+  is on j.
+- KIND_EDGE_EDGE (polygon-polygon, two consecutive points, slots 0 and 1): with
+  e_i, e_j the touching edges, slot 0 is ``(e_i + 32, e_j + 32)`` and slot 1 is
+  ``(e_i, e_j)``. Slot 0 is the end of the overlap on the side of vertex e_i of
+  body i (the start of edge e_i), slot 1 the end on the side of vertex e_i + 1.
+  Neither the slots nor the features depend on which polygon supplied the
+  reference face, so the keys ``(i, j, fa, fb)`` of the two points are stable from
+  step to step while the same two edges touch, and they never collide with a
+  vertex-edge key of the same pair (vertex-edge always has exactly one value
+  >= 32, edge-edge has two or none).
+- KIND_POLYGON_WALL: i = body, j = -1 - w, fa = vertex index, fb = 0, slot 0
+  for every point (a polygon lying flat on a wall gives two independent points,
+  one per vertex, both slot 0, distinguished by fa).
+- KIND_POLYGON_DISK: i = polygon, j = disk, fa = vertex k (vertex region) or
+  k + 32 (edge region, also when the disk centre is inside the polygon), fb = 0.
+
+Polygon-polygon geometry
+------------------------
+Separating axes over the edge normals of both polygons (SAT). The reference face
+is the face achieving the largest separation ``s`` (ties go to body i), the
+incident face the face of the other polygon most anti-parallel to it (one of the
+two faces at the other polygon's deepest vertex). For overlapping polygons ``s``
+is minus the penetration depth along the best axis. For separated polygons ``s``
+is only a lower bound of the true distance (corner against corner); the kernel
+then computes the exact distance (segment-segment distance between the reference
+and the incident faces, which contains the closest pair of the two polygons
+because the closest point of the Minkowski difference lies on the edge of the
+best axis). So a vertex-edge ``gap`` is exact in both cases.
+
+Edge-edge when the two faces are nearly parallel: the angle between ``m_ref`` and
+``-m_inc`` is below PARALLEL_TOL (1e-3 rad, tested as ``|m_ref x m_inc| <
+sin(PARALLEL_TOL)``; the two ends of a face of length L then differ in gap by at
+most ``L * 1e-3``) and their projections on the reference face overlap over more
+than OVERLAP_EPS times the reference face length. The incident face is clipped to
+the side lines of the reference face; each end gets its own gap along the common
+normal (the reference normal), so the two points are exact for the tilted faces.
+The pair is emitted when the smaller of the two gaps is below ``alert``.
+Otherwise vertex-edge: the deepest vertex of the incident polygon against the
+reference face; for an overlap ``gap = s`` (signed distance to the reference
+line) and the normal is the reference normal; for a positive gap the normal is
+the direction of the closest pair (the reference normal unless the closest pair
+is corner-corner), which keeps it continuous as a corner slides past a corner.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .contacts import (
+    KIND_EDGE_EDGE,
+    KIND_POLYGON_DISK,
+    KIND_POLYGON_WALL,
+    KIND_VERTEX_EDGE,
+    MAX_SIDES,
+)
+
+EDGE = 32  # feature offset of an edge index (vertex k -> k, edge k -> k + EDGE)
+PARALLEL_TOL = 1.0e-3  # rad: faces closer to anti-parallel than this touch edge to edge
+OVERLAP_EPS = 1.0e-9  # relative overlap length below which parallel faces are vertex-edge
+_SIN_PARALLEL = math.sin(PARALLEL_TOL)
+
+
+def _trig_table() -> np.ndarray:
+    """Row n: cos(2 pi/n), sin(2 pi/n), cos(pi/n), sin(pi/n) (rows 0..2 unused)."""
+    t = np.zeros((MAX_SIDES + 1, 4))
+    for n in range(3, MAX_SIDES + 1):
+        t[n] = (math.cos(2 * math.pi / n), math.sin(2 * math.pi / n),
+                math.cos(math.pi / n), math.sin(math.pi / n))  # fmt: skip
+    return t
+
+
+_TRIG = _trig_table()  # a global array: a compile-time constant for numba
+
+
+@njit(cache=True)
+def _closest_on_segment(px, py, ax, ay, bx, by):
+    """Closest point of segment [a, b] to p: (squared distance, cx, cy, interior)."""
+    ex = bx - ax
+    ey = by - ay
+    t = ((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey)
+    interior = True
+    if t <= 0.0:
+        t = 0.0
+        interior = False
+    elif t >= 1.0:
+        t = 1.0
+        interior = False
+    cx = ax + t * ex
+    cy = ay + t * ey
+    dx = px - cx
+    dy = py - cy
+    return dx * dx + dy * dy, cx, cy, interior
+
+
+@njit(cache=True)
+def polygon_polygon(
+    pair_i, pair_j, n_pairs, body_x, body_y, body_angle, body_radius, body_sides, alert,
+    out_i, out_j, out_kind, out_slot, out_fa, out_fb, out_x, out_y, out_nx, out_ny, out_gap,
+    start,
+):  # fmt: skip
+    """Contact points of polygon pairs (pair_i[k], pair_j[k]), k < n_pairs.
+
+    Shapes: pair_i, pair_j (>= n_pairs,) int; body_* (n_bodies,); out_* (capacity,).
+    Per pair, one vertex-edge point or two edge-edge points (see the module
+    docstring) when the gap is below ``alert``; the normal points from pair_i[k]
+    to pair_j[k]. Pairs whose circumscribed circles are ``alert`` apart or more are
+    skipped. Returns the new count or -1 on overflow. Raises ValueError for a body
+    with fewer than 3 or more than MAX_SIDES sides.
+
+    Cost: vertices and normals by rotation recurrences (2 trig calls a body), SAT
+    starting from the face most facing the other centre, with faces whose upper
+    bound ``(c_q - c_p).m - apothem_p - apothem_q`` cannot beat the best skipped
+    and an early exit as soon as one axis separates by ``alert`` or more.
+    """
+    cap = out_i.shape[0]
+    vx = np.empty((2, MAX_SIDES))
+    vy = np.empty((2, MAX_SIDES))
+    mx = np.empty((2, MAX_SIDES))
+    my = np.empty((2, MAX_SIDES))
+    cx = np.empty(2)
+    cy = np.empty(2)
+    ap = np.empty(2)
+    ns = np.empty(2, np.int64)
+    bod = np.empty(2, np.int64)
+    count = start
+    for k in range(n_pairs):
+        bi = pair_i[k]
+        bj = pair_j[k]
+        dx = body_x[bj] - body_x[bi]
+        dy = body_y[bj] - body_y[bi]
+        reach = body_radius[bi] + body_radius[bj] + alert
+        if dx * dx + dy * dy >= reach * reach:
+            continue
+        bod[0] = bi
+        bod[1] = bj
+        # vertices u_k and edge normals m_k = rot(u_k, pi/n) of both polygons
+        for p in range(2):
+            b = bod[p]
+            n = body_sides[b]
+            if n < 3 or n > MAX_SIDES:
+                raise ValueError("polygon_polygon: a body has < 3 or > MAX_SIDES sides")
+            x = body_x[b]
+            y = body_y[b]
+            r = body_radius[b]
+            cs = _TRIG[n, 0]
+            ss = _TRIG[n, 1]
+            ch = _TRIG[n, 2]
+            sh = _TRIG[n, 3]
+            cx[p] = x
+            cy[p] = y
+            ap[p] = r * ch
+            ns[p] = n
+            ux = math.cos(body_angle[b])
+            uy = math.sin(body_angle[b])
+            for v in range(n):
+                vx[p, v] = x + r * ux
+                vy[p, v] = y + r * uy
+                mx[p, v] = ux * ch - uy * sh
+                my[p, v] = ux * sh + uy * ch
+                t = ux * cs - uy * ss
+                uy = ux * ss + uy * cs
+                ux = t
+        # SAT: best = max over faces f of polygon p of min_v (V_q[v] - V_p[f]).m_f
+        best = -np.inf
+        ref = 0
+        face = 0
+        sup = 0
+        far = False
+        for p in range(2):
+            q = 1 - p
+            ddx = cx[q] - cx[p]
+            ddy = cy[q] - cy[p]
+            npp = ns[p]
+            nq = ns[q]
+            f = 0
+            dmax = -np.inf
+            for e in range(npp):
+                dd = ddx * mx[p, e] + ddy * my[p, e]
+                if dd > dmax:
+                    dmax = dd
+                    f = e
+            for _ in range(npp):
+                mfx = mx[p, f]
+                mfy = my[p, f]
+                if ddx * mfx + ddy * mfy - ap[p] - ap[q] > best:
+                    base = vx[p, f] * mfx + vy[p, f] * mfy
+                    smin = np.inf
+                    vmin = 0
+                    for v in range(nq):
+                        sv = vx[q, v] * mfx + vy[q, v] * mfy
+                        if sv < smin:
+                            smin = sv
+                            vmin = v
+                    sep = smin - base
+                    if sep > best:
+                        best = sep
+                        ref = p
+                        face = f
+                        sup = vmin
+                    if sep >= alert:
+                        far = True
+                        break
+                f += 1
+                if f == npp:
+                    f = 0
+            if far:
+                break
+        if far:
+            continue
+        p = ref
+        q = 1 - ref
+        npp = ns[p]
+        nq = ns[q]
+        mfx = mx[p, face]
+        mfy = my[p, face]
+        # incident face: the more anti-parallel of the two faces at vertex `sup`
+        g = sup - 1 if sup > 0 else nq - 1
+        if mx[q, sup] * mfx + my[q, sup] * mfy < mx[q, g] * mfx + my[q, g] * mfy:
+            g = sup
+        mgx = mx[q, g]
+        mgy = my[q, g]
+        f1 = face + 1 if face + 1 < npp else 0
+        g1 = g + 1 if g + 1 < nq else 0
+        r0x = vx[p, face]
+        r0y = vy[p, face]
+        r1x = vx[p, f1]
+        r1y = vy[p, f1]
+        i0x = vx[q, g]
+        i0y = vy[q, g]
+        i1x = vx[q, g1]
+        i1y = vy[q, g1]
+        sgn = 1.0 if p == 0 else -1.0  # reference normal -> normal from i to j
+        if abs(mfx * mgy - mfy * mgx) < _SIN_PARALLEL:
+            # clip the incident face to the side lines of the reference face
+            tx = -mfy
+            ty = mfx
+            length = (r1x - r0x) * tx + (r1y - r0y) * ty
+            s0 = (i0x - r0x) * tx + (i0y - r0y) * ty
+            s1 = (i1x - r0x) * tx + (i1y - r0y) * ty
+            lo = max(0.0, min(s0, s1))
+            hi = min(length, max(s0, s1))
+            if hi - lo > OVERLAP_EPS * length:
+                w = (lo - s0) / (s1 - s0)
+                plx = i0x + w * (i1x - i0x)
+                ply = i0y + w * (i1y - i0y)
+                glo = (plx - r0x) * mfx + (ply - r0y) * mfy
+                w = (hi - s0) / (s1 - s0)
+                phx = i0x + w * (i1x - i0x)
+                phy = i0y + w * (i1y - i0y)
+                ghi = (phx - r0x) * mfx + (phy - r0y) * mfy
+                if min(glo, ghi) >= alert:
+                    continue
+                if count + 2 > cap:
+                    return -1
+                if p == 0:  # slot 0 at the start of i's edge = low end along i's edge
+                    ei = face
+                    ej = g
+                    x0 = plx - 0.5 * glo * mfx
+                    y0 = ply - 0.5 * glo * mfy
+                    gap0 = glo
+                    x1 = phx - 0.5 * ghi * mfx
+                    y1 = phy - 0.5 * ghi * mfy
+                    gap1 = ghi
+                else:  # i's edge runs against the reference tangent
+                    ei = g
+                    ej = face
+                    x0 = phx - 0.5 * ghi * mfx
+                    y0 = phy - 0.5 * ghi * mfy
+                    gap0 = ghi
+                    x1 = plx - 0.5 * glo * mfx
+                    y1 = ply - 0.5 * glo * mfy
+                    gap1 = glo
+                for s in range(2):
+                    c = count + s
+                    out_i[c] = bi
+                    out_j[c] = bj
+                    out_kind[c] = KIND_EDGE_EDGE
+                    out_slot[c] = s
+                    out_nx[c] = sgn * mfx
+                    out_ny[c] = sgn * mfy
+                    if s == 0:
+                        out_fa[c] = ei + EDGE
+                        out_fb[c] = ej + EDGE
+                        out_x[c] = x0
+                        out_y[c] = y0
+                        out_gap[c] = gap0
+                    else:
+                        out_fa[c] = ei
+                        out_fb[c] = ej
+                        out_x[c] = x1
+                        out_y[c] = y1
+                        out_gap[c] = gap1
+                count += 2
+                continue
+        # vertex-edge: vertex `sup` of q against face `face` of p
+        wx = vx[q, sup]
+        wy = vy[q, sup]
+        if best <= 0.0:
+            gap = best
+            nrx = mfx
+            nry = mfy
+            px_ = wx - 0.5 * gap * mfx
+            py_ = wy - 0.5 * gap * mfy
+        else:
+            # exact distance: closest pair of the reference and the incident faces
+            d2, ax_, ay_, inside = _closest_on_segment(i0x, i0y, r0x, r0y, r1x, r1y)
+            bx_ = i0x
+            by_ = i0y
+            dir_ref = inside  # closest point inside the reference face: normal m_f
+            dir_inc = False  # closest point inside the incident face: normal -m_g
+            e2, ex_, ey_, ins = _closest_on_segment(i1x, i1y, r0x, r0y, r1x, r1y)
+            if e2 < d2:
+                d2, ax_, ay_, bx_, by_, dir_ref, dir_inc = e2, ex_, ey_, i1x, i1y, ins, False
+            e2, ex_, ey_, ins = _closest_on_segment(r0x, r0y, i0x, i0y, i1x, i1y)
+            if e2 < d2:
+                d2, ax_, ay_, bx_, by_, dir_ref, dir_inc = e2, r0x, r0y, ex_, ey_, False, ins
+            e2, ex_, ey_, ins = _closest_on_segment(r1x, r1y, i0x, i0y, i1x, i1y)
+            if e2 < d2:
+                d2, ax_, ay_, bx_, by_, dir_ref, dir_inc = e2, r1x, r1y, ex_, ey_, False, ins
+            gap = math.sqrt(d2)
+            if gap >= alert:
+                continue
+            lref = (r1x - r0x) * (r1x - r0x) + (r1y - r0y) * (r1y - r0y)
+            if dir_inc:
+                nrx = -mgx
+                nry = -mgy
+            elif dir_ref or gap * gap <= 1e-18 * lref:
+                nrx = mfx
+                nry = mfy
+            else:  # corner against corner
+                nrx = (bx_ - ax_) / gap
+                nry = (by_ - ay_) / gap
+            px_ = 0.5 * (ax_ + bx_)
+            py_ = 0.5 * (ay_ + by_)
+        if count + 1 > cap:
+            return -1
+        out_i[count] = bi
+        out_j[count] = bj
+        out_kind[count] = KIND_VERTEX_EDGE
+        out_slot[count] = 0
+        if p == 0:
+            out_fa[count] = face + EDGE
+            out_fb[count] = sup
+        else:
+            out_fa[count] = sup
+            out_fb[count] = face + EDGE
+        out_x[count] = px_
+        out_y[count] = py_
+        out_nx[count] = sgn * nrx
+        out_ny[count] = sgn * nry
+        out_gap[count] = gap
+        count += 1
+    return count
+
+
+@njit(cache=True)
+def polygon_wall(
+    body_index, n_idx, body_x, body_y, body_angle, body_radius, body_sides,
+    wall_px, wall_py, wall_nx, wall_ny, n_walls, alert,
+    out_i, out_j, out_kind, out_slot, out_fa, out_fb, out_x, out_y, out_nx, out_ny, out_gap,
+    start,
+):  # fmt: skip
+    """Vertex contacts of polygons body_index[:n_idx] against walls 0..n_walls-1.
+
+    Shapes: body_index (>= n_idx,) int; body_* (n_bodies,); wall_* (>= n_walls,);
+    out_* (capacity,). Wall w is the infinite line through (px, py) with unit
+    normal (nx, ny) towards the grains. Every vertex v with d = (v - p).n_w < alert
+    gives one point: kind KIND_POLYGON_WALL, i = body, j = -1 - w, normal -n_w,
+    gap d, point v - (d/2) n_w (midway between the vertex and the wall), fa = vertex
+    index, fb = 0, slot 0. Pairs with (c - p).n_w - R >= alert are skipped.
+    Returns the new count or -1 on overflow.
+    """
+    cap = out_i.shape[0]
+    count = start
+    for k in range(n_idx):
+        b = body_index[k]
+        n = body_sides[b]
+        if n < 3 or n > MAX_SIDES:
+            raise ValueError("polygon_wall: a body has < 3 or > MAX_SIDES sides")
+        x = body_x[b]
+        y = body_y[b]
+        r = body_radius[b]
+        cs = _TRIG[n, 0]
+        ss = _TRIG[n, 1]
+        ca = math.cos(body_angle[b])
+        sa = math.sin(body_angle[b])
+        for w in range(n_walls):
+            wnx = wall_nx[w]
+            wny = wall_ny[w]
+            dc = (x - wall_px[w]) * wnx + (y - wall_py[w]) * wny
+            if dc - r >= alert:
+                continue
+            ux = ca
+            uy = sa
+            for v in range(n):
+                d = dc + r * (ux * wnx + uy * wny)
+                if d < alert:
+                    if count >= cap:
+                        return -1
+                    out_i[count] = b
+                    out_j[count] = -1 - w
+                    out_kind[count] = KIND_POLYGON_WALL
+                    out_slot[count] = 0
+                    out_fa[count] = v
+                    out_fb[count] = 0
+                    out_x[count] = x + r * ux - 0.5 * d * wnx
+                    out_y[count] = y + r * uy - 0.5 * d * wny
+                    out_nx[count] = -wnx
+                    out_ny[count] = -wny
+                    out_gap[count] = d
+                    count += 1
+                t = ux * cs - uy * ss
+                uy = ux * ss + uy * cs
+                ux = t
+    return count
+
+
+@njit(cache=True)
+def polygon_disk(
+    pair_p, pair_d, n_pairs, body_x, body_y, body_angle, body_radius, body_sides, alert,
+    out_i, out_j, out_kind, out_slot, out_fa, out_fb, out_x, out_y, out_nx, out_ny, out_gap,
+    start,
+):  # fmt: skip
+    """Contact point of polygon pair_p[k] against disk pair_d[k], k < n_pairs.
+
+    Shapes: pair_p, pair_d (>= n_pairs,) int; body_* (n_bodies,); out_* (capacity,).
+    In the polygon's frame the disk centre lies in the angular sector of the edge
+    k whose normal m_k maximises c_d.m_k (the sector of a regular polygon is the
+    union of the edge's Voronoi region and half of each end vertex's): the closest
+    boundary point is on edge k (tangent coordinate within the half-length; also
+    when the centre is inside, with a negative signed distance) or at vertex k or
+    k+1. gap = distance - R_disk (negative when the centre is inside or closer than
+    R_disk), normal from polygon to disk (the edge normal, or the direction from the
+    vertex to the centre), point = boundary point + (gap/2) n, kind
+    KIND_POLYGON_DISK, i = polygon, j = disk, fa = vertex k or edge k + 32, fb = 0.
+    Returns the new count or -1 on overflow.
+    """
+    cap = out_i.shape[0]
+    count = start
+    for k in range(n_pairs):
+        bp = pair_p[k]
+        bd = pair_d[k]
+        n = body_sides[bp]
+        if n < 3 or n > MAX_SIDES:
+            raise ValueError("polygon_disk: a body has < 3 or > MAX_SIDES sides")
+        r = body_radius[bp]
+        rd = body_radius[bd]
+        dx = body_x[bd] - body_x[bp]
+        dy = body_y[bd] - body_y[bp]
+        reach = r + rd + alert
+        if dx * dx + dy * dy >= reach * reach:
+            continue
+        ca = math.cos(body_angle[bp])
+        sa = math.sin(body_angle[bp])
+        lx = ca * dx + sa * dy  # disk centre in the polygon frame (vertex 0 on +x)
+        ly = -sa * dx + ca * dy
+        cs = _TRIG[n, 0]
+        ss = _TRIG[n, 1]
+        ch = _TRIG[n, 2]
+        sh = _TRIG[n, 3]
+        ux = 1.0
+        uy = 0.0
+        best = -np.inf
+        kb = 0
+        bux = 1.0
+        buy = 0.0
+        for e in range(n):
+            dd = lx * (ux * ch - uy * sh) + ly * (ux * sh + uy * ch)
+            if dd > best:
+                best = dd
+                kb = e
+                bux = ux
+                buy = uy
+            t = ux * cs - uy * ss
+            uy = ux * ss + uy * cs
+            ux = t
+        mfx = bux * ch - buy * sh  # normal of edge kb (local frame)
+        mfy = bux * sh + buy * ch
+        half = r * sh
+        apo = r * ch
+        tc = -lx * mfy + ly * mfx  # tangent coordinate, tangent (-m_y, m_x)
+        if tc < -half or tc > half:
+            if tc < -half:  # vertex kb
+                vlx = r * bux
+                vly = r * buy
+                fa = kb
+            else:  # vertex kb + 1
+                vlx = r * (bux * cs - buy * ss)
+                vly = r * (bux * ss + buy * cs)
+                fa = kb + 1 if kb + 1 < n else 0
+            ex = lx - vlx
+            ey = ly - vly
+            dist = math.sqrt(ex * ex + ey * ey)
+            if dist > 1e-12 * r:
+                nlx = ex / dist
+                nly = ey / dist
+            else:  # centre on the vertex: radial direction
+                nlx = vlx / r
+                nly = vly / r
+            blx = vlx
+            bly = vly
+        else:
+            dist = lx * mfx + ly * mfy - apo  # signed: negative when inside
+            nlx = mfx
+            nly = mfy
+            blx = apo * mfx - tc * mfy
+            bly = apo * mfy + tc * mfx
+            fa = kb + EDGE
+        gap = dist - rd
+        if gap >= alert:
+            continue
+        if count >= cap:
+            return -1
+        nwx = ca * nlx - sa * nly
+        nwy = sa * nlx + ca * nly
+        out_i[count] = bp
+        out_j[count] = bd
+        out_kind[count] = KIND_POLYGON_DISK
+        out_slot[count] = 0
+        out_fa[count] = fa
+        out_fb[count] = 0
+        out_x[count] = body_x[bp] + ca * blx - sa * bly + 0.5 * gap * nwx
+        out_y[count] = body_y[bp] + sa * blx + ca * bly + 0.5 * gap * nwy
+        out_nx[count] = nwx
+        out_ny[count] = nwy
+        out_gap[count] = gap
+        count += 1
+    return count

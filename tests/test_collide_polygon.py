@@ -1,0 +1,521 @@
+"""Narrow phase for regular polygons (cdsim.collide_polygon) against a brute-force oracle."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cdsim.collide_polygon import (
+    EDGE,
+    PARALLEL_TOL,
+    polygon_disk,
+    polygon_polygon,
+    polygon_wall,
+)
+from cdsim.contacts import (
+    KIND_EDGE_EDGE,
+    KIND_POLYGON_DISK,
+    KIND_POLYGON_WALL,
+    KIND_VERTEX_EDGE,
+    ContactBuffer,
+    contact_keys,
+)
+from cdsim.shapes import polygon_inradius, polygon_vertices_py
+
+# ----------------------------------------------------------------------------- oracle
+
+
+def _edge_normals(v: np.ndarray) -> np.ndarray:
+    """Outward unit normals (n, 2) of the CCW polygon v, edge k = v[k] -> v[k+1]."""
+    e = np.roll(v, -1, axis=0) - v
+    nrm = np.column_stack([e[:, 1], -e[:, 0]])
+    return nrm / np.linalg.norm(nrm, axis=1)[:, None]
+
+
+def _point_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    t = np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+    return float(np.linalg.norm(p - (a + t * (b - a))))
+
+
+def oracle(va: np.ndarray, vb: np.ndarray) -> dict:
+    """True signed distance of two convex CCW polygons and the expected contact kind.
+
+    distance: for separated polygons the minimum over the vertex-edge distances both
+    ways (brute force, no SAT), otherwise minus the minimum penetration depth (SAT
+    over all edge normals). axis: the best separating axis (unit, from a to b).
+    kind: edge-edge if the best face and the most anti-parallel face of the other
+    polygon are within PARALLEL_TOL of anti-parallel and their projections overlap.
+    """
+    best = -np.inf
+    for owner, (vp, vq) in enumerate(((va, vb), (vb, va))):
+        for f, m in enumerate(_edge_normals(vp)):
+            sep = np.min(vq @ m) - np.max(vp @ m)
+            if sep > best:
+                best, ref, face, axis = sep, owner, f, (m if owner == 0 else -m)
+    if best > 0:
+        d = min(
+            min(_point_segment(p, q[k], q[(k + 1) % len(q)]) for p in pts for k in range(len(q)))
+            for pts, q in ((va, vb), (vb, va))
+        )
+    else:
+        d = best
+    vp, vq = (va, vb) if ref == 0 else (vb, va)
+    m = _edge_normals(vp)[face]
+    mq = _edge_normals(vq)
+    g = int(np.argmin(mq @ m))
+    angle = math.atan2(abs(m[0] * mq[g][1] - m[1] * mq[g][0]), -np.dot(m, mq[g]))
+    t = np.array([-m[1], m[0]])
+    r0, r1 = vp[face], vp[(face + 1) % len(vp)]
+    s = [(vq[g] - r0) @ t, (vq[(g + 1) % len(vq)] - r0) @ t]
+    overlap = min((r1 - r0) @ t, max(s)) - max(0.0, min(s))
+    kind = KIND_EDGE_EDGE if angle < PARALLEL_TOL and overlap > 0 else KIND_VERTEX_EDGE
+    return {"distance": d, "axis": axis, "kind": kind, "penetration": best}
+
+
+def sep_along(va: np.ndarray, vb: np.ndarray, n: np.ndarray) -> float:
+    """Separation of b from a along the unit direction n (projection gap)."""
+    return float(np.min(vb @ n) - np.max(va @ n))
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def scene(bodies: list[tuple]) -> tuple:
+    """Body arrays from (x, y, angle, R, sides) tuples."""
+    a = np.array(bodies, dtype=float)
+    return a[:, 0].copy(), a[:, 1].copy(), a[:, 2].copy(), a[:, 3].copy(), a[:, 4].astype(np.int32)
+
+
+def verts(bodies: list[tuple], k: int) -> np.ndarray:
+    x, y, a, r, n = bodies[k]
+    return polygon_vertices_py(x, y, a, r, int(n))
+
+
+def run_pp(bodies, pairs, alert, cap=64):
+    """Call polygon_polygon on a list of (i, j) pairs; returns (count, buffer)."""
+    bx, by, ba, br, bs = scene(bodies)
+    pi = np.array([p[0] for p in pairs], np.int32)
+    pj = np.array([p[1] for p in pairs], np.int32)
+    buf = ContactBuffer(cap)
+    c = polygon_polygon(pi, pj, len(pairs), bx, by, ba, br, bs, alert, *buf.arrays(), 0)
+    buf.count = max(c, 0)
+    return c, buf
+
+
+def rows(buf: ContactBuffer, start: int = 0) -> list[dict]:
+    names = ("i", "j", "kind", "slot", "fa", "fb", "x", "y", "nx", "ny", "gap")
+    return [{k: getattr(buf, k)[r] for k in names} for r in range(start, buf.count)]
+
+
+def face_angle(sides: int, k: int) -> float:
+    """Polygon angle that makes the outward normal of edge k point along +x."""
+    return -math.pi * (2 * k + 1) / sides
+
+
+# ----------------------------------------------------------------------------- polygon-polygon
+
+
+def test_squares_face_to_face_edge_edge():
+    h, gap = 0.5, 0.03  # half side, gap
+    r = h * math.sqrt(2)
+    a = face_angle(4, 0)  # edge 0 of the square normal to +x
+    bodies = [(0.0, 0.0, a, r, 4), (2 * h + gap, 0.4, a, r, 4)]  # offset 0.4 along y
+    c, buf = run_pp(bodies, [(0, 1)], alert=0.1)
+    assert c == 2
+    p0, p1 = rows(buf)
+    assert p0["kind"] == p1["kind"] == KIND_EDGE_EDGE
+    assert (p0["slot"], p1["slot"]) == (0, 1)
+    for p in (p0, p1):
+        assert p["gap"] == pytest.approx(gap, abs=1e-14)
+        assert (p["nx"], p["ny"]) == pytest.approx((1.0, 0.0), abs=1e-15)
+        assert p["x"] == pytest.approx(h + gap / 2, abs=1e-14)
+    # overlap along y: [0.4 - h, h]; edge 0 of i runs upwards (vertex 0 at the bottom)
+    assert p0["y"] == pytest.approx(0.4 - h, abs=1e-14)
+    assert p1["y"] == pytest.approx(h, abs=1e-14)
+    # features: edge 0 of i (on +x), edge 2 of j (on -x)
+    assert (p0["fa"], p0["fb"]) == (0 + EDGE, 2 + EDGE)
+    assert (p1["fa"], p1["fb"]) == (0, 2)
+
+
+def test_edge_edge_same_points_whichever_face_is_reference():
+    h = 0.5
+    r = h * math.sqrt(2)
+    a = face_angle(4, 0)
+    # penetration by 0.01; the two faces are exactly parallel (SAT tie -> reference on i)
+    bodies = [(0.0, 0.0, a, r, 4), (2 * h - 0.01, -0.2, a, r, 4)]
+    _, b1 = run_pp(bodies, [(0, 1)], alert=0.1)
+    _, b2 = run_pp(bodies, [(1, 0)], alert=0.1)
+    # slot 0 is at the start of i's edge: swapping i and j reverses the two points
+    for p, q in zip(rows(b1), rows(b2)[::-1]):
+        assert p["slot"] == 1 - q["slot"]
+        assert (p["x"], p["y"], p["gap"]) == pytest.approx((q["x"], q["y"], q["gap"]), abs=1e-14)
+        assert (p["nx"], p["ny"]) == pytest.approx((-q["nx"], -q["ny"]), abs=1e-15)
+        assert p["gap"] == pytest.approx(-0.01, abs=1e-14)
+    assert rows(b1)[0]["y"] == pytest.approx(-h, abs=1e-14)
+    assert rows(b2)[0]["y"] == pytest.approx(h - 0.2, abs=1e-14)
+
+
+@pytest.mark.parametrize("gap", [0.05, 0.0, -0.02])
+@pytest.mark.parametrize("vertex_on", ["j", "i"])
+def test_pentagon_vertex_on_pentagon_edge(gap, vertex_on):
+    R = 1.0
+    ap = polygon_inradius(5, R)
+    a_edge = 0.3  # polygon with the edge; its edge 2 faces the other polygon
+    m = np.array([math.cos(a_edge + 5 * math.pi / 5), math.sin(a_edge + 5 * math.pi / 5)])
+    a_vert = math.atan2(-m[1], -m[0]) - 2 * math.pi * 3 / 5  # its vertex 3 points along -m
+    c = (ap + gap + R) * m
+    edge_body = (0.0, 0.0, a_edge, R, 5)
+    vert_body = (c[0], c[1], a_vert, R, 5)
+    bodies = [edge_body, vert_body] if vertex_on == "j" else [vert_body, edge_body]
+    cnt, buf = run_pp(bodies, [(0, 1)], alert=0.1)
+    assert cnt == 1
+    (p,) = rows(buf)
+    assert p["kind"] == KIND_VERTEX_EDGE and p["slot"] == 0
+    assert p["gap"] == pytest.approx(gap, abs=1e-13)
+    sign = 1.0 if vertex_on == "j" else -1.0
+    assert (p["nx"], p["ny"]) == pytest.approx(tuple(sign * m), abs=1e-14)
+    assert (p["x"], p["y"]) == pytest.approx(tuple((ap + gap / 2) * m), abs=1e-13)
+    expected = (2 + EDGE, 3) if vertex_on == "j" else (3, 2 + EDGE)
+    assert (p["fa"], p["fb"]) == expected
+    assert oracle(verts(bodies, 0), verts(bodies, 1))["distance"] == pytest.approx(gap, abs=1e-13)
+
+
+def test_corner_against_corner_exact_distance():
+    # two squares diagonal to each other: the closest pair is vertex-vertex, the SAT
+    # bound (0.1 along x or y) underestimates the true distance 0.1 * sqrt(2)
+    h = 0.5
+    r = h * math.sqrt(2)
+    a = face_angle(4, 0)
+    bodies = [(0.0, 0.0, a, r, 4), (2 * h + 0.1, 2 * h + 0.1, a, r, 4)]
+    c, buf = run_pp(bodies, [(0, 1)], alert=0.2)
+    assert c == 1
+    (p,) = rows(buf)
+    assert p["kind"] == KIND_VERTEX_EDGE
+    assert p["gap"] == pytest.approx(0.1 * math.sqrt(2), abs=1e-14)
+    assert (p["nx"], p["ny"]) == pytest.approx((math.sqrt(0.5), math.sqrt(0.5)), abs=1e-14)
+    assert (p["x"], p["y"]) == pytest.approx((h + 0.05, h + 0.05), abs=1e-14)
+    c, buf = run_pp(bodies, [(0, 1)], alert=0.14)  # SAT 0.1 < alert < true distance
+    assert c == 0
+
+
+def test_tiny_rotation_switches_edge_edge_to_vertex_edge():
+    h, gap = 0.5, 0.01
+    r = h * math.sqrt(2)
+    a = face_angle(4, 0)
+    out = {}
+    for factor in (0.0, 0.99, 1.01):
+        d = factor * PARALLEL_TOL
+        bodies = [(0.0, 0.0, a, r, 4), (2 * h + gap, 0.0, a + d, r, 4)]
+        c, buf = run_pp(bodies, [(0, 1)], alert=0.1)
+        out[factor] = rows(buf)
+        dist = oracle(verts(bodies, 0), verts(bodies, 1))
+        assert dist["kind"] == (KIND_EDGE_EDGE if factor < 1 else KIND_VERTEX_EDGE)
+        assert min(p["gap"] for p in out[factor]) == pytest.approx(dist["distance"], abs=1e-12)
+    assert [p["kind"] for p in out[0.99]] == [KIND_EDGE_EDGE] * 2
+    assert [p["kind"] for p in out[1.01]] == [KIND_VERTEX_EDGE]
+    # j turned counter-clockwise: the top end of its -x face is the deepest; the
+    # vertex-edge point continues the deeper edge-edge point (slot 1, top end of i's edge)
+    ee, (ve,) = out[0.99], out[1.01]
+    deep = min(ee, key=lambda p: p["gap"])
+    assert deep["slot"] == 1
+    assert ve["gap"] == pytest.approx(deep["gap"], abs=h * 0.02 * PARALLEL_TOL + 1e-12)
+    assert (ve["x"], ve["y"]) == pytest.approx((deep["x"], deep["y"]), abs=3e-5)
+    assert ee[0]["gap"] - ee[1]["gap"] == pytest.approx(2 * h * 0.99 * PARALLEL_TOL, rel=2e-3)
+
+
+def _random_pentagon_pairs(n, seed, spread=2.6):
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        ri, rj = rng.uniform(0.7, 1.3, 2)
+        ang = rng.uniform(0, 2 * math.pi)
+        dist = rng.uniform(0.3, spread)
+        bi = (rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-4, 4), ri, 5)
+        bj = (bi[0] + dist * math.cos(ang), bi[1] + dist * math.sin(ang), rng.uniform(-4, 4), rj, 5)
+        out.append([bi, bj])
+    return out
+
+
+def test_random_pentagon_pairs_against_oracle():
+    alert = 0.25
+    cases = _random_pentagon_pairs(600, seed=1)
+    bodies = [b for pair in cases for b in pair]
+    pairs = [(2 * k, 2 * k + 1) for k in range(len(cases))]
+    c, buf = run_pp(bodies, pairs, alert, cap=4 * len(cases))
+    assert c >= 0
+    got: dict[int, list[dict]] = {}
+    for p in rows(buf):
+        got.setdefault(p["i"] // 2, []).append(p)
+    n_pen = n_pos = n_far = 0
+    for k, pair in enumerate(cases):
+        va, vb = verts(pair, 0), verts(pair, 1)
+        o = oracle(va, vb)
+        pts = got.get(k, [])
+        if o["distance"] >= alert + 1e-9:
+            assert pts == [], (k, o)
+            n_far += 1
+            continue
+        if o["distance"] < alert - 1e-9:
+            assert len(pts) in (1, 2), (k, o)
+        if not pts:
+            continue
+        assert [p["kind"] for p in pts] == [o["kind"]] * len(pts)
+        gmin = min(p["gap"] for p in pts)
+        # edge-edge: the ends' gaps are along the reference normal, the deepest vertex
+        # may be clipped away: exact within (face length) * PARALLEL_TOL
+        tol = 1e-12 if o["kind"] == KIND_VERTEX_EDGE else 3.0 * PARALLEL_TOL
+        assert gmin == pytest.approx(o["distance"], abs=tol)
+        d = np.array([pair[1][0] - pair[0][0], pair[1][1] - pair[0][1]])
+        for p in pts:
+            n = np.array([p["nx"], p["ny"]])
+            assert np.linalg.norm(n) == pytest.approx(1.0, abs=1e-14)
+            assert d @ n > 0
+            assert (p["i"], p["j"]) == (2 * k, 2 * k + 1)
+            assert 0 <= p["fa"] < 64 and 0 <= p["fb"] < 64
+        if o["distance"] <= 0:
+            n_pen += 1
+            n = np.array([pts[0]["nx"], pts[0]["ny"]])
+            # the normal is a best SAT axis: the projection overlap along it is the depth
+            assert sep_along(va, vb, n) == pytest.approx(o["distance"], abs=1e-12)
+        else:
+            n_pos += 1
+    assert n_pen > 50 and n_pos > 50 and n_far > 50  # every regime is exercised
+
+
+def test_random_pairs_swapped_give_same_gap_opposite_normal():
+    cases = _random_pentagon_pairs(300, seed=2, spread=2.2)
+    bodies = [b for pair in cases for b in pair]
+    fwd = [(2 * k, 2 * k + 1) for k in range(len(cases))]
+    bwd = [(2 * k + 1, 2 * k) for k in range(len(cases))]
+    c1, b1 = run_pp(bodies, fwd, 0.2, cap=1024)
+    c2, b2 = run_pp(bodies, bwd, 0.2, cap=1024)
+    assert c1 == c2 > 100
+    r1, r2 = rows(b1), rows(b2)
+    for a in range(c1):  # edge-edge: slots follow i's edge, so the pair is reversed
+        if r2[a]["kind"] == KIND_EDGE_EDGE and r2[a]["slot"] == 1:
+            r2[a - 1], r2[a] = r2[a], r2[a - 1]
+    for p, q in zip(r1, r2):
+        assert (p["i"], p["j"]) == (q["j"], q["i"])
+        assert p["kind"] == q["kind"]
+        assert p["gap"] == pytest.approx(q["gap"], abs=1e-12)
+        assert (p["nx"], p["ny"]) == pytest.approx((-q["nx"], -q["ny"]), abs=1e-12)
+        assert (p["x"], p["y"]) == pytest.approx((q["x"], q["y"]), abs=1e-12)
+        if p["kind"] == KIND_VERTEX_EDGE:  # features follow the bodies
+            assert (p["fa"], p["fb"]) == (q["fb"], q["fa"])
+
+
+def test_rotating_the_scene_rotates_points_and_normals():
+    theta = 0.7
+    c, s = math.cos(theta), math.sin(theta)
+    rot = np.array([[c, -s], [s, c]])
+    cases = _random_pentagon_pairs(300, seed=3, spread=2.2)
+    bodies = [b for pair in cases for b in pair]
+    turned = [(*(rot @ b[:2]), b[2] + theta, b[3], b[4]) for b in bodies]
+    pairs = [(2 * k, 2 * k + 1) for k in range(len(cases))]
+    c1, b1 = run_pp(bodies, pairs, 0.2, cap=1024)
+    c2, b2 = run_pp(turned, pairs, 0.2, cap=1024)
+    assert c1 == c2 > 100
+    for p, q in zip(rows(b1), rows(b2)):
+        assert (p["kind"], p["fa"], p["fb"], p["slot"]) == (q["kind"], q["fa"], q["fb"], q["slot"])
+        assert p["gap"] == pytest.approx(q["gap"], abs=1e-12)
+        assert tuple(rot @ [p["nx"], p["ny"]]) == pytest.approx((q["nx"], q["ny"]), abs=1e-12)
+        assert tuple(rot @ [p["x"], p["y"]]) == pytest.approx((q["x"], q["y"]), abs=1e-12)
+
+
+def test_edge_edge_keys_unique_and_stable_while_sliding():
+    h = 0.5
+    r = h * math.sqrt(2)
+    a = face_angle(4, 0)
+    keys = set()
+    ref_on_j = set()
+    for shift in (0.0, 0.1, 0.3):
+        for tilt in (-5e-4, 5e-4):  # j tilted one way or the other: the reference face
+            bodies = [(0.0, 0.0, a, r, 4), (2 * h - 0.001, shift, a + tilt, r, 4)]
+            c, buf = run_pp(bodies, [(0, 1)], alert=0.1)
+            assert c == 2
+            k = contact_keys(buf.i[:c], buf.j[:c], buf.fa[:c], buf.fb[:c], 0, 2)
+            assert k[0] != k[1]
+            keys.add(tuple(k))
+            ref_on_j.add(bool(buf.ny[0] != 0.0))  # i's normal is exactly +x
+    assert ref_on_j == {True, False}  # both polygons supplied the reference face
+    assert len(keys) == 1
+
+
+def test_polygon_polygon_overflow_returns_minus_one():
+    h = 0.5
+    r = h * math.sqrt(2)
+    a = face_angle(4, 0)
+    bodies = [(0.0, 0.0, a, r, 4), (2 * h, 0.0, a, r, 4)]
+    assert run_pp(bodies, [(0, 1)], alert=0.1, cap=1)[0] == -1  # edge-edge needs 2 rows
+    assert run_pp(bodies, [(0, 1)], alert=0.1, cap=2)[0] == 2
+    bodies[1] = (2 * h, 0.0, a + 0.3, r, 4)  # vertex-edge, 1 row
+    assert run_pp(bodies, [(0, 1)], alert=0.1, cap=0)[0] == -1
+
+
+def test_polygon_polygon_writes_from_start():
+    h = 0.5
+    r = h * math.sqrt(2)
+    a = face_angle(4, 0)
+    bodies = [(0.0, 0.0, a, r, 4), (2 * h, 0.0, a, r, 4), (10.0, 0.0, a, r, 4)]
+    bx, by, ba, br, bs = scene(bodies)
+    buf = ContactBuffer(8)
+    buf.i[:] = 99
+    pi = np.array([0, 0], np.int32)
+    pj = np.array([1, 2], np.int32)
+    c = polygon_polygon(pi, pj, 2, bx, by, ba, br, bs, 0.1, *buf.arrays(), 3)
+    assert c == 5
+    assert list(buf.i[:6]) == [99, 99, 99, 0, 0, 99]
+
+
+# ----------------------------------------------------------------------------- polygon-wall
+
+
+def _run_wall(bodies, walls, alert, cap=32):
+    bx, by, ba, br, bs = scene(bodies)
+    w = np.array(walls, dtype=float)  # (px, py, nx, ny)
+    idx = np.arange(len(bodies), dtype=np.int32)
+    buf = ContactBuffer(cap)
+    px, py, nx, ny = (w[:, k].copy() for k in range(4))
+    c = polygon_wall(
+        idx, len(bodies), bx, by, ba, br, bs, px, py, nx, ny, len(walls), alert, *buf.arrays(), 0
+    )
+    buf.count = max(c, 0)
+    return c, buf
+
+
+def test_pentagon_flat_on_wall_two_points_at_edge_vertices():
+    R = 0.0125
+    ap = polygon_inradius(5, R)
+    a = -math.pi / 2 - math.pi / 5  # edge 0 normal pointing down
+    walls = [(3.0, 0.0, 0.0, 1.0), (1.0, 0.0, -1.0, 0.0)]  # floor, right wall far away
+    c, buf = _run_wall([(0.2, ap, a, R, 5)], walls, alert=0.1 * R)
+    assert c == 2
+    v = polygon_vertices_py(0.2, ap, a, R, 5)
+    for p, k in zip(rows(buf), (0, 1)):
+        assert p["kind"] == KIND_POLYGON_WALL and p["slot"] == 0
+        assert (p["i"], p["j"], p["fa"], p["fb"]) == (0, -1, k, 0)
+        assert p["gap"] == pytest.approx(0.0, abs=1e-15)
+        assert (p["nx"], p["ny"]) == (-0.0, -1.0)
+        assert (p["x"], p["y"]) == pytest.approx(tuple(v[k]), abs=1e-15)
+
+
+def test_polygon_wall_gap_point_and_wall_index():
+    R = 1.0
+    walls = [(0.0, -5.0, 0.0, 1.0), (2.0, 0.0, -1.0, 0.0)]  # far floor, right wall at x = 2
+    # vertex 0 along +x at 2 - 0.05: gap 0.05 against wall 1
+    c, buf = _run_wall([(0.95, 0.0, 0.0, R, 5)], walls, alert=0.1)
+    assert c == 1
+    (p,) = rows(buf)
+    assert (p["j"], p["fa"]) == (-2, 0)
+    assert p["gap"] == pytest.approx(0.05, abs=1e-14)
+    assert (p["nx"], p["ny"]) == (1.0, -0.0)
+    assert (p["x"], p["y"]) == pytest.approx((1.975, 0.0), abs=1e-14)
+    # penetrating by 0.02
+    c, buf = _run_wall([(1.02, 0.0, 0.0, R, 5)], walls, alert=0.1)
+    assert c == 1 and buf.gap[0] == pytest.approx(-0.02, abs=1e-14)
+    assert buf.x[0] == pytest.approx(2.01, abs=1e-14)
+    assert _run_wall([(1.02, 0.0, 0.0, R, 5)], walls, alert=0.1, cap=0)[0] == -1
+
+
+# ----------------------------------------------------------------------------- polygon-disk
+
+
+def _run_pd(poly, disk_xy, rd, alert=0.1, cap=4):
+    bodies = [poly, (disk_xy[0], disk_xy[1], 0.0, rd, 0)]
+    bx, by, ba, br, bs = scene(bodies)
+    buf = ContactBuffer(cap)
+    pp = np.array([0], np.int32)
+    pd = np.array([1], np.int32)
+    c = polygon_disk(pp, pd, 1, bx, by, ba, br, bs, alert, *buf.arrays(), 0)
+    buf.count = max(c, 0)
+    return c, buf
+
+
+def _oracle_pd(poly, centre, rd):
+    v = polygon_vertices_py(*poly[:4], int(poly[4]))
+    c = np.asarray(centre, float)
+    d = min(_point_segment(c, v[k], v[(k + 1) % len(v)]) for k in range(len(v)))
+    inside = all((c - v[k]) @ m <= 0 for k, m in enumerate(_edge_normals(v)))
+    return (-d if inside else d) - rd
+
+
+@pytest.mark.parametrize("ang", [0.0, 0.4, -2.0])
+def test_polygon_disk_edge_region(ang):
+    R, rd, gap = 1.0, 0.3, 0.04
+    ap = polygon_inradius(5, R)
+    m = np.array([math.cos(ang + 3 * math.pi / 5), math.sin(ang + 3 * math.pi / 5)])  # edge 1
+    t = np.array([-m[1], m[0]])
+    centre = (ap + rd + gap) * m + 0.2 * t
+    c, buf = _run_pd((0.0, 0.0, ang, R, 5), centre, rd)
+    assert c == 1
+    (p,) = rows(buf)
+    assert p["kind"] == KIND_POLYGON_DISK and (p["i"], p["j"], p["fa"], p["fb"]) == (0, 1, 33, 0)
+    assert p["gap"] == pytest.approx(gap, abs=1e-14)
+    assert (p["nx"], p["ny"]) == pytest.approx(tuple(m), abs=1e-14)
+    assert (p["x"], p["y"]) == pytest.approx(tuple((ap + gap / 2) * m + 0.2 * t), abs=1e-14)
+
+
+def test_polygon_disk_vertex_region():
+    R, rd = 1.0, 0.3
+    ang = 0.25
+    u = np.array([math.cos(ang + 4 * math.pi / 5), math.sin(ang + 4 * math.pi / 5)])  # vertex 2
+    w = np.array([math.cos(ang + 4 * math.pi / 5 + 0.1), math.sin(ang + 4 * math.pi / 5 + 0.1)])
+    centre = R * u + (rd + 0.05) * w  # just off the vertex, within its normal cone
+    c, buf = _run_pd((1.0, 2.0, ang, R, 5), centre + [1.0, 2.0], rd)
+    assert c == 1
+    (p,) = rows(buf)
+    assert p["fa"] == 2
+    assert p["gap"] == pytest.approx(0.05, abs=1e-14)
+    assert (p["nx"], p["ny"]) == pytest.approx(tuple(w), abs=1e-14)
+    assert (p["x"], p["y"]) == pytest.approx(tuple(R * u + 0.025 * w + [1.0, 2.0]), abs=1e-14)
+    assert p["gap"] == pytest.approx(_oracle_pd((1.0, 2.0, ang, R, 5), centre + [1, 2], rd))
+
+
+def test_polygon_disk_centre_inside_polygon():
+    R, rd = 1.0, 0.3
+    ap = polygon_inradius(5, R)
+    m = np.array([math.cos(math.pi / 5), math.sin(math.pi / 5)])  # edge 0 at angle 0
+    centre = (ap - 0.1) * m  # centre inside, 0.1 below edge 0
+    c, buf = _run_pd((0.0, 0.0, 0.0, R, 5), centre, rd)
+    assert c == 1
+    (p,) = rows(buf)
+    assert p["fa"] == EDGE + 0
+    assert p["gap"] == pytest.approx(-0.1 - rd, abs=1e-14)
+    assert (p["nx"], p["ny"]) == pytest.approx(tuple(m), abs=1e-14)
+    assert (p["x"], p["y"]) == pytest.approx(tuple((ap + (-0.4) / 2) * m), abs=1e-14)
+
+
+def test_polygon_disk_random_against_oracle_and_overflow():
+    rng = np.random.default_rng(4)
+    alert = 0.2
+    n_hit = 0
+    for _ in range(300):
+        poly = (0.0, 0.0, rng.uniform(-4, 4), rng.uniform(0.7, 1.3), int(rng.integers(3, 9)))
+        rd = rng.uniform(0.1, 1.0)
+        ang, dist = rng.uniform(0, 2 * math.pi), rng.uniform(0.0, poly[3] + rd + 0.4)
+        centre = (dist * math.cos(ang), dist * math.sin(ang))
+        g = _oracle_pd(poly, centre, rd)
+        c, buf = _run_pd(poly, centre, rd, alert)
+        if g >= alert + 1e-9:
+            assert c == 0
+        elif g < alert - 1e-9:
+            assert c == 1
+            n_hit += 1
+            assert buf.gap[0] == pytest.approx(g, abs=1e-12)
+            n = np.array([buf.nx[0], buf.ny[0]])
+            assert np.linalg.norm(n) == pytest.approx(1.0, abs=1e-14)
+            # the disk surface point minus the polygon boundary point is gap * n
+            surf = np.asarray(centre) - rd * n
+            bnd = np.array([buf.x[0], buf.y[0]]) - 0.5 * buf.gap[0] * n
+            assert np.linalg.norm(surf - bnd - buf.gap[0] * n) < 1e-12
+    assert n_hit > 100
+    R = 1.0
+    ap = polygon_inradius(5, R)
+    assert _run_pd((0.0, 0.0, 0.0, R, 5), (ap + 0.3, 0.0), 0.3, cap=0)[0] == -1
+
+
+def test_bad_sides_raise():
+    with pytest.raises(ValueError):
+        run_pp([(0.0, 0.0, 0.0, 1.0, 5), (1.0, 0.0, 0.0, 1.0, 0)], [(0, 1)], alert=0.1)
