@@ -36,8 +36,12 @@ force anisotropies use grain-grain contacts only (j >= 0).
 Box and strains. From the walls (by ``name`` left/right/bottom/top, or else by
 the direction of their normal): l = x_right - x_left, h = y_top - y_bottom,
 V = l h (a scene without four walls falls back to the grains' bounding box,
-x +- d/2, and has no wall stress). Reference record 0: the first record of the
-first stage of kind ``biaxial`` (the first record if there is none)::
+x +- d/2, and has no wall stress). Reference record 0 (:func:`reference_record`):
+the state the first stage of kind ``biaxial`` starts from, i.e. the record just
+before its first record (the last step of every stage is recorded, so this is
+the end of the isotropic compaction; the strains then agree with the engine's
+stopping rule ``until: {eq: ...}``); the first biaxial record if the run starts
+with it, the first record if there is no biaxial stage::
 
     e1 = -ln(h / h0)        (vertical, compression positive)
     e2 = -ln(l / l0)        (lateral, compression positive)
@@ -683,9 +687,13 @@ def stage_kinds(run: Any) -> np.ndarray:
 
 
 def reference_record(kinds: np.ndarray) -> int:
-    """First record of kind "biaxial", else 0."""
+    """Strain reference: the record before the first of kind "biaxial" (the state the
+    biaxial stage starts from), the first biaxial record if it is record 0, else 0.
+
+    kinds (R,): stage kind of each record (:func:`stage_kinds`).
+    """
     hit = np.flatnonzero(np.asarray(kinds) == "biaxial")
-    return int(hit[0]) if hit.size else 0
+    return max(int(hit[0]) - 1, 0) if hit.size else 0
 
 
 def inertia_number(
@@ -917,7 +925,8 @@ docstring of `cdsim/analysis.py`.
 | column | meaning |
 |---|---|
 | step, time, stage | record's step number, simulated time (s), stage name |
-| e1 | -ln(h/h0), vertical strain (h box height, 0 = first biaxial record; negative before it) |
+| e1 | -ln(h/h0), vertical strain (h box height; 0 = the record the biaxial stage starts \
+from, i.e. the end of the isotropic compaction; negative during the compaction) |
 | e2 | -ln(l/l0), lateral strain (l box width) |
 | eq | e1 - e2, shear strain |
 | ep | ln(V/V0) = ln(1 + dV/V0), volumetric strain, dilation positive |

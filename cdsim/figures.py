@@ -13,8 +13,9 @@ Figures (file names in ``FIGURE_FILES``):
    record of the isotropic stage, else the first biaxial record, else the
    first), one panel per run; polygons as polygons (PolyCollection), disks as
    circles (EllipseCollection), the walls as the box.
-2. ``fig2_q_over_p.png``: q/p against eq (biaxial records; every record
-   without a biaxial stage), solid; q/p from the walls dotted.
+2. ``fig2_q_over_p.png``: q/p against eq (biaxial records from the strain
+   reference; every record without a biaxial stage), solid; q/p from the
+   walls dotted. Figures 4, 5 and 7 show the same records.
 3. ``fig3_polar.png``: polar P(theta) (pi-periodic, drawn over 2 pi) in the
    residual state, the record nearest eq = 0.3 (else the last).
 4. ``fig4_fabric.png``: a against eq.
@@ -99,8 +100,7 @@ def _frame(ax: Any, row: pd.Series) -> None:
     ax.set_xlim(row["x_left"] - m, row["x_right"] + m)
     ax.set_ylim(row["y_bottom"] - m, row["y_top"] + m)
     ax.set_aspect("equal")
-    ax.set_xticks([])
-    ax.set_yticks([])
+    ax.set_axis_off()
 
 
 def draw_packing(ax: Any, bodies: pd.DataFrame, row: pd.Series, color: str = "C0") -> None:
@@ -155,9 +155,14 @@ def draw_force_network(
 
 
 def _biaxial(cv: pd.DataFrame) -> pd.DataFrame:
-    """The biaxial records of a curves table (all of them without a biaxial stage)."""
-    sel = cv["stage_kind"].astype(str) == "biaxial" if "stage_kind" in cv else None
-    return cv[sel] if sel is not None and sel.any() else cv
+    """The biaxial records of a curves table and the strain reference before them (eq = 0);
+    every record without a biaxial stage."""
+    kinds = cv["stage_kind"].to_numpy().astype(str) if "stage_kind" in cv else None
+    if kinds is None or not (kinds == "biaxial").any():
+        return cv
+    sel = kinds == "biaxial"
+    sel[analysis.reference_record(kinds)] = True
+    return cv[sel]
 
 
 def _snapshot_record(cv: pd.DataFrame, chosen: dict[str, int]) -> int:

@@ -441,22 +441,22 @@ def test_record_speed_40000_contacts():
 
 
 def strain_run(stage_kind_column: bool):
-    """Records: isotropic (box 1.1 x 2.2), biaxial start (1 x 2), biaxial (1.05 x 1.9)."""
+    """Records: compaction (1.2 x 2.4), its end (1 x 2), biaxial (1.02 x 1.95), (1.05 x 1.9)."""
     contacts, bodies, _ = lattice()
-    boxes = [(1.1, 2.2), (1.0, 2.0), (1.05, 1.9)]
+    boxes = [(1.2, 2.4), (1.0, 2.0), (1.02, 1.95), (1.05, 1.9)]
     walls = [box_walls(0, l, 0, h, 1, 1, 1, 1) for l, h in boxes]
     steps = pd.DataFrame(
         {
-            "step": [10, 20, 30],
-            "time": [0.1, 0.2, 0.3],
-            "stage": ["compact", "shear", "shear"],
-            "iterations": [5, 6, 7],
+            "step": [10, 20, 30, 40],
+            "time": [0.1, 0.2, 0.3, 0.4],
+            "stage": ["compact", "compact", "shear", "shear"],
+            "iterations": [5, 6, 7, 8],
             "residual": 1e-5,
             "n_contacts": len(contacts),
         }
     )
     if stage_kind_column:
-        steps["stage_kind"] = ["isotropic", "biaxial", "biaxial"]
+        steps["stage_kind"] = ["isotropic", "isotropic", "biaxial", "biaxial"]
     config = {
         "name": "strain",
         "density": 2600.0,
@@ -467,19 +467,28 @@ def strain_run(stage_kind_column: bool):
 
 @pytest.mark.parametrize("stage_kind_column", [True, False])
 def test_strains_from_wall_positions(stage_kind_column):
+    """Reference: the record the biaxial stage starts from (the end of the compaction)."""
     cv = curves(strain_run(stage_kind_column))
-    assert list(cv["stage_kind"]) == ["isotropic", "biaxial", "biaxial"]
-    e1 = -np.log(np.array([2.2, 2.0, 1.9]) / 2.0)
-    e2 = -np.log(np.array([1.1, 1.0, 1.05]) / 1.0)
+    assert list(cv["stage_kind"]) == ["isotropic", "isotropic", "biaxial", "biaxial"]
+    h = np.array([2.4, 2.0, 1.95, 1.9])
+    l = np.array([1.2, 1.0, 1.02, 1.05])
+    e1, e2 = -np.log(h / 2.0), -np.log(l / 1.0)
     assert cv["e1"].to_numpy() == pytest.approx(e1)
     assert cv["e2"].to_numpy() == pytest.approx(e2)
     assert cv["eq"].to_numpy() == pytest.approx(e1 - e2)
-    dv = np.array([1.1 * 2.2, 2.0, 1.05 * 1.9]) - 2.0
+    dv = l * h - 2.0
     assert cv["ep"].to_numpy() == pytest.approx(np.log(1 + dv / 2.0))
     assert cv["ep"].to_numpy() == pytest.approx(-(e1 + e2))
-    assert cv["e1"].iloc[0] < 0  # compaction records, measured from the biaxial reference
-    assert list(cv["iterations"]) == [5, 6, 7]
+    assert cv["e1"].iloc[1] == 0.0 and cv["eq"].iloc[1] == 0.0
+    assert cv["e1"].iloc[0] < 0  # compaction records, measured from the same reference
+    assert list(cv["iterations"]) == [5, 6, 7, 8]
     assert list(cv.columns[: len(an.CONTRACT_COLUMNS)]) == list(an.CONTRACT_COLUMNS)
+
+
+def test_reference_record():
+    assert an.reference_record(np.array(["isotropic", "isotropic", "biaxial"])) == 1
+    assert an.reference_record(np.array(["biaxial", "biaxial"])) == 0
+    assert an.reference_record(np.array(["free", "isotropic"])) == 0
 
 
 def test_no_biaxial_stage_uses_first_record():
@@ -488,7 +497,7 @@ def test_no_biaxial_stage_uses_first_record():
     cv = curves(run)
     assert cv["e1"].iloc[0] == 0.0 and cv["eq"].iloc[0] == 0.0
     chosen = an.select_records(cv)
-    assert chosen == {"residual": 2, "last": 2}
+    assert chosen == {"residual": 3, "last": 3}
 
 
 def test_inertia_number():
