@@ -10,10 +10,12 @@ consecutive equilibrium checks, the strain reference) lives in
 Box samples have four walls, in this order: left (normal +x), right (-x),
 bottom (+y), top (-y).
 
-- isotropic: the bottom wall is fixed; left, right and top carry the
+- isotropic: the left and bottom walls are fixed; right and top carry the
   confining stress sigma0 as forces sigma0 x (current side length) along their
-  normals, updated every step. Equilibrium (documented criterion), tested
-  every ``check_every`` steps and required on ``checks`` consecutive tests:
+  normals, updated every step (one moving wall per direction keeps the
+  compaction close to homothetic; in equilibrium the fixed walls react
+  sigma0). Equilibrium (documented criterion), tested every ``check_every``
+  steps and required on ``checks`` consecutive tests:
   kinetic energy / (sigma0 x box area) < ``kinetic_energy`` and every wall's
   normal reaction within ``stress_error`` (relative) of sigma0 x its length.
   The stage stops there or at ``max_duration`` (then a warning).
@@ -111,9 +113,9 @@ def with_wall_drives(model: Model, modes, masses) -> Model:
 
 
 def stage_model(model: Model, kind: str, wall_mass: np.ndarray) -> Model:
-    """Wall drives of a box stage: isotropic (L, R, T force), biaxial (L, R force; T velocity)."""
+    """Wall drives of a box stage: isotropic (R, T force), biaxial (L, R force; T velocity)."""
     if kind == "isotropic":
-        modes = [WALL_FORCE, WALL_FORCE, WALL_FIXED, WALL_FORCE]
+        modes = [WALL_FIXED, WALL_FORCE, WALL_FIXED, WALL_FORCE]
     elif kind == "biaxial":
         modes = [WALL_FORCE, WALL_FORCE, WALL_FIXED, WALL_VELOCITY]
     else:

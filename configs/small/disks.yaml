@@ -1,0 +1,30 @@
+# S2 small variant (400 grains): disks, the study's polydispersity, isotropic compaction under sigma0
+# then biaxial compression (top wall at 1 cm/s, lateral walls at sigma0) to eq = 0.4.
+# sigma0 = 1e4 Pa (N/m, unit thickness), density 2600 kg/m^3: with rigid grains only the
+# inertia number matters, I = (de/dt) <d> sqrt(rho/p) ~ 4e-5 here (quasi-static).
+name: S2-disks-small
+seed: 1
+density: 2600.0
+friction: {grain_grain: 0.4, grain_wall: 0.0}
+sample:
+  shape: disk
+  count: 400
+  size_classes:
+    - {diameter: 0.025, fraction: 0.50}
+    - {diameter: 0.0375, fraction: 0.34}
+    - {diameter: 0.05, fraction: 0.16}
+  aspect_ratio: 2.0
+  wall_mass: auto
+solver: {dt: 1.0e-3, tolerance: 1.666e-4, max_iterations: 2000, theta: 0.5}
+stages:
+  - name: compaction
+    kind: isotropic
+    confining_stress: 1.0e4
+    max_duration: 5.0
+    until: {kinetic_energy: 1.0e-6, stress_error: 0.01, checks: 10, check_every: 50}
+  - name: shear
+    kind: biaxial
+    confining_stress: 1.0e4
+    velocity: 0.01
+    until: {eq: 0.4}
+output: {every: 100}

@@ -1,0 +1,135 @@
+"""Engine benchmark: ms per step, NLGS iterations per step, contact updates per second.
+
+The LMGC90 anchor scene (issue 2): N polydisperse grains (the study's size classes) in a
+box, zero gravity, mu 0.4 grains / 0 walls, theta 0.5, NLGS, quad tolerance 1.666e-4,
+dt 2e-4, confining stress 1e4 on the walls. Isotropic compaction from the loose lattice
+for `--compaction` seconds of simulated time, then biaxial compression (top wall at
+1 cm/s) for `--biaxial` steps. A contact update is one local solve of one contact point.
+
+    python scripts/bench_engine.py                       # 1000 disks
+    python scripts/bench_engine.py --shape polygon       # 1000 pentagons
+    python scripts/bench_engine.py --n 10000 --compaction 0.2 --biaxial 50
+
+Prints one line per phase and appends them to bench-results/engine.csv.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cdsim.generate import generate_sample
+from cdsim.model import make_data, make_model
+from cdsim.simulate import step
+from cdsim.stages import (
+    BOX_NORMALS,
+    BOX_WALLS,
+    StageState,
+    set_box_forces,
+    stage_model,
+    start_stage,
+)
+
+LMGC90 = {  # ms per step, mean NLGS iterations (1000 grains, measured on this machine)
+    ("disk", "isotropic"): (161.0, 1515),
+    ("disk", "biaxial"): (77.0, 614),
+    ("polygon", "isotropic"): (490.0, 2062),
+    ("polygon", "biaxial"): (254.0, 1049),
+}
+
+
+def build(shape: str, n: int, dt: float, tol: float, seed: int):
+    s = generate_sample(
+        shape=shape, sides=5, count=n, diameters=[0.025, 0.0375, 0.05],
+        fractions=[0.5, 0.34, 0.16], aspect_ratio=2.0, packing_fraction=None, seed=seed,
+    )  # fmt: skip
+    model = make_model(
+        shape=s.shape, sides=s.sides, diameter=s.diameter, density=2600.0,
+        wall_name=BOX_WALLS, wall_normal=BOX_NORMALS, mu_grain=0.4, mu_wall=0.0, dt=dt,
+        tolerance=tol, max_iterations=10000,
+    )  # fmt: skip
+    data = make_data(model, x=s.x, y=s.y, angle=s.angle,
+                     wall_point=[[0, 0], [s.width, 0], [0, 0], [0, s.height]])  # fmt: skip
+    dmean = float(np.mean(s.diameter))
+    wall_mass = 10 * 2600.0 * dmean * np.array([s.height, s.height, s.width, s.width])
+    return model, data, wall_mass
+
+
+def phase(model, data, steps: int, sigma0: float):
+    its, ncs, times = [], [], []
+    for _ in range(steps):
+        set_box_forces(model, data, sigma0)
+        t0 = time.perf_counter()
+        step(model, data)
+        times.append(time.perf_counter() - t0)
+        its.append(data.iterations)
+        ncs.append(data.contacts.count)
+    its, ncs, times = np.array(its), np.array(ncs), np.array(times)
+    updates = float(np.sum(its * ncs))
+    return {
+        "ms_per_step_mean": 1e3 * times.mean(),
+        "ms_per_step_median": 1e3 * float(np.median(times)),
+        "iterations_mean": its.mean(),
+        "contacts_mean": ncs.mean(),
+        "updates_per_s": updates / times.sum(),
+        "ns_per_update": 1e9 * times.sum() / max(updates, 1.0),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--shape", default="disk", choices=["disk", "polygon"])
+    ap.add_argument("--n", type=int, default=1000)
+    ap.add_argument("--dt", type=float, default=2e-4)
+    ap.add_argument("--tol", type=float, default=1.666e-4)
+    ap.add_argument("--compaction", type=float, default=0.6, help="simulated seconds")
+    ap.add_argument("--biaxial", type=int, default=300, help="steps")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--out", default="bench-results/engine.csv")
+    a = ap.parse_args()
+    model, data, wall_mass = build(a.shape, a.n, a.dt, a.tol, a.seed)
+    # compile outside the timings
+    m_iso = stage_model(model, "isotropic", wall_mass)
+    start_stage(m_iso, data, "isotropic", StageState(), 0.0)
+    step(m_iso, data)
+    rows = []
+    n_iso = int(round(a.compaction / a.dt))
+    r = phase(m_iso, data, n_iso, 1e4)
+    rows.append(("isotropic", n_iso, r))
+    m_bi = stage_model(model, "biaxial", wall_mass)
+    start_stage(m_bi, data, "biaxial", StageState(), 0.01)
+    r = phase(m_bi, data, a.biaxial, 1e4)
+    rows.append(("biaxial", a.biaxial, r))
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    new = not os.path.exists(a.out)
+    with open(a.out, "a", newline="") as f:
+        w = csv.writer(f)
+        if new:
+            w.writerow(["shape", "n", "dt", "tol", "phase", "steps", "ms_per_step_mean",
+                        "ms_per_step_median", "iterations_mean", "contacts_mean",
+                        "updates_per_s", "ns_per_update", "lmgc90_ms", "speedup",
+                        "host"])  # fmt: skip
+        for ph, steps, r in rows:
+            ref = LMGC90.get((a.shape, ph)) if a.n == 1000 else None
+            speed = ref[0] / r["ms_per_step_mean"] if ref else float("nan")
+            print(
+                f"{a.shape:7s} n={a.n:6d} {ph:9s} steps={steps:5d} "
+                f"{r['ms_per_step_mean']:8.2f} ms/step (median {r['ms_per_step_median']:.2f}) "
+                f"it={r['iterations_mean']:7.1f} contacts={r['contacts_mean']:8.1f} "
+                f"{r['updates_per_s']:.3e} updates/s ({r['ns_per_update']:.1f} ns)"
+                + (f"  LMGC90 {ref[0]:.0f} ms, {ref[1]} it -> x{speed:.2f}" if ref else "")
+            )
+            w.writerow([a.shape, a.n, a.dt, a.tol, ph, steps, r["ms_per_step_mean"],
+                        r["ms_per_step_median"], r["iterations_mean"], r["contacts_mean"],
+                        r["updates_per_s"], r["ns_per_update"], ref[0] if ref else "",
+                        speed, platform.node()])  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
