@@ -200,63 +200,81 @@ def detect(model: Model, data: Data) -> int:
     return c
 
 
-class _Work:
-    """Per-contact solver scratch arrays, reused between steps (grown when needed)."""
+SWEEP_TILE = 2048  # points per colouring tile (PERFORMANCE-NOTES)
 
-    names = ("cni", "cti", "cnj", "ctj", "wnn", "wtt", "wnt", "bias", "mu", "rn", "rt")
+
+class _Work:
+    """Per-contact solver scratch arrays in sweep order, reused between steps."""
+
+    float_names = ("nx", "ny", "cni", "cti", "cnj", "ctj", "wnn", "wtt", "wnt", "bias", "mu",
+                   "rn", "rt")  # fmt: skip
+    int_names = ("i", "j", "order")
 
     def __init__(self) -> None:
         self.capacity = -1
+        self.n_g = 0
 
     def ensure(self, n: int) -> None:
         if n > self.capacity:
             self.capacity = max(n, 2 * self.capacity, 1024)
-            for name in self.names:
+            for name in self.float_names:
                 setattr(self, name, np.zeros(self.capacity))
+            for name in self.int_names:
+                setattr(
+                    self, name, np.zeros(self.capacity, np.int64 if name == "order" else np.int32)
+                )
 
 
 def prepare(model: Model, data: Data) -> None:
-    """Arms, Delassus blocks, gap terms and friction of the detected points."""
+    """Sweep order, arms, Delassus blocks, gap terms and friction of the detected points."""
     buf = data.contacts
     nc = buf.count
     if data.scratch is None:
         data.scratch = _Work()
     work = data.scratch
     work.ensure(nc)
+    work.n_g = solver.sweep_order(nc, buf.i, buf.j, model.n_bodies, SWEEP_TILE, work.order)
     solver.prepare(
-        nc, buf.i, buf.j, buf.x, buf.y, buf.nx, buf.ny, buf.gap, buf.kind,
+        nc, work.order, buf.i, buf.j, buf.x, buf.y, buf.nx, buf.ny, buf.gap,
         data.body_x, data.body_y, model.body_inv_mass, model.body_inv_inertia,
         model.wall_nx, model.wall_ny, model.wall_inv_mass, model.mu_grain, model.mu_wall,
         1.0 / (model.theta * model.dt),
-        work.cni, work.cti, work.cnj, work.ctj, work.wnn, work.wtt, work.wnt, work.bias, work.mu,
+        work.i, work.j, work.nx, work.ny, work.cni, work.cti, work.cnj, work.ctj, work.wnn,
+        work.wtt, work.wnt, work.bias, work.mu,
     )  # fmt: skip
 
 
 def solve(model: Model, data: Data) -> None:
-    """Warm start, NLGS and store the impulses of the prepared points."""
+    """Warm start, NLGS and store the impulses (in detection order) of the prepared points."""
     buf = data.contacts
     nc = buf.count
     work = data.scratch
     key = contact_keys(buf.i[:nc], buf.j[:nc], buf.fa[:nc], buf.fb[:nc], model.n_walls,
                        model.n_bodies)  # fmt: skip
-    order = np.argsort(data.contact_key, kind="stable")
-    solver.warm_start(key, nc, data.contact_key[order], data.contact_rn[order],
-                      data.contact_rt[order], work.rn, work.rt)  # fmt: skip
-    args_c = (nc, buf.i, buf.j, buf.nx, buf.ny, work.cni, work.cti, work.cnj, work.ctj)
+    order = work.order[:nc]
+    prev = np.argsort(data.contact_key, kind="stable")
+    solver.warm_start(key[order], nc, data.contact_key[prev], data.contact_rn[prev],
+                      data.contact_rt[prev], work.rn, work.rt)  # fmt: skip
+    args_c = (nc, work.i, work.j, work.nx, work.ny, work.cni, work.cti, work.cnj, work.ctj)
     args_v = (data.body_vx, data.body_vy, data.body_omega, model.body_inv_mass,
               model.body_inv_inertia)  # fmt: skip
     args_w = (data.wall_vx, data.wall_vy, model.wall_nx, model.wall_ny, model.wall_inv_mass)
     solver.apply_impulses(*args_c, work.rn, work.rt, *args_v, *args_w)
     it, res, ok = solver.nlgs(
-        *args_c, work.wnn, work.wtt, work.wnt, work.bias, work.mu, work.rn, work.rt,
-        *args_v, *args_w, model.tolerance, model.max_iterations, model.norm,
+        nc, work.n_g, *args_c[1:], work.wnn, work.wtt, work.wnt, work.bias, work.mu, work.rn,
+        work.rt, *args_v, *args_w, model.tolerance, model.max_iterations, model.norm,
+        model.has_polygons,
     )  # fmt: skip
     data.iterations = int(it)
     data.residual = float(res)
     data.converged = bool(ok)
     data.contact_key = key
-    data.contact_rn = work.rn[:nc].copy()
-    data.contact_rt = work.rt[:nc].copy()
+    rn = np.empty(nc)
+    rt = np.empty(nc)
+    rn[order] = work.rn[:nc]
+    rt[order] = work.rt[:nc]
+    data.contact_rn = rn
+    data.contact_rt = rt
     data.wall_reaction = wall_reactions(model, data)
 
 

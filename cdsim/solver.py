@@ -100,16 +100,19 @@ def local_solve(wnn, wtt, wnt, bn, bt, mu):
 
 @njit(cache=True)
 def prepare(
-    n_c, c_i, c_j, c_x, c_y, c_nx, c_ny, c_gap, c_kind,
+    n_c, order, c_i, c_j, c_x, c_y, c_nx, c_ny, c_gap,
     body_x, body_y, inv_mass, inv_inertia,
     wall_nx, wall_ny, wall_inv_mass, mu_grain, mu_wall, gap_scale,
-    out_cni, out_cti, out_cnj, out_ctj, out_wnn, out_wtt, out_wnt, out_bias, out_mu,
+    out_i, out_j, out_nx, out_ny, out_cni, out_cti, out_cnj, out_ctj, out_wnn, out_wtt,
+    out_wnt, out_bias, out_mu,
 ):  # fmt: skip
     """Arms, Delassus blocks, gap terms and friction of the n_c contact points.
 
-    gap_scale = 1/(theta h): out_bias = max(0, g_m) * gap_scale.
+    Output slot q holds point order[q] (the sweep order, hot data apart from
+    the detection buffer). gap_scale = 1/(theta h): out_bias = max(0, g_m) * gap_scale.
     """
-    for k in range(n_c):
+    for q in range(n_c):
+        k = order[q]
         i = c_i[k]
         j = c_j[k]
         nx = c_nx[k]
@@ -135,7 +138,7 @@ def prepare(
             wnn += mj + ij * cnj * cnj
             wtt += mj + ij * ctj * ctj
             wnt += ij * cnj * ctj
-            out_mu[k] = mu_grain
+            out_mu[q] = mu_grain
         else:
             w = -1 - j
             cnj = 0.0
@@ -146,16 +149,20 @@ def prepare(
             wnn += m * dn * dn
             wtt += m * dt * dt
             wnt += m * dn * dt
-            out_mu[k] = mu_wall
-        out_cni[k] = cni
-        out_cti[k] = cti
-        out_cnj[k] = cnj
-        out_ctj[k] = ctj
-        out_wnn[k] = wnn
-        out_wtt[k] = wtt
-        out_wnt[k] = wnt
+            out_mu[q] = mu_wall
+        out_i[q] = i
+        out_j[q] = j
+        out_nx[q] = nx
+        out_ny[q] = ny
+        out_cni[q] = cni
+        out_cti[q] = cti
+        out_cnj[q] = cnj
+        out_ctj[q] = ctj
+        out_wnn[q] = wnn
+        out_wtt[q] = wtt
+        out_wnt[q] = wnt
         g = c_gap[k]
-        out_bias[k] = g * gap_scale if g > 0.0 else 0.0
+        out_bias[q] = g * gap_scale if g > 0.0 else 0.0
 
 
 @njit(cache=True)
@@ -205,17 +212,85 @@ def apply_impulses(
             wall_vy[w] += ds * wall_ny[w]
 
 
+@njit(cache=True)
+def sweep_order(n_c, c_i, c_j, n_bodies, tile, out_order):
+    """Sweep order of the n_c points; returns n_g, the number of grain-grain points.
+
+    Grain-grain points come first, in their (spatial) detection order cut into
+    tiles of `tile` points, each tile sorted by a greedy colouring so that
+    consecutive points share no body (PERFORMANCE-NOTES: the update of a
+    point then does not wait on the previous one's velocities); wall points
+    follow in detection order. Deterministic.
+    """
+    mask = np.zeros(n_bodies, np.int64)
+    colour = np.empty(tile, np.int64)
+    idx = np.empty(tile, np.int64)
+    count = np.zeros(65, np.int64)
+    n_g = 0
+    for k in range(n_c):
+        if c_j[k] >= 0:
+            n_g += 1
+    q = 0
+    start = 0
+    while start < n_c:
+        # gather the next tile of grain-grain points
+        m = 0
+        k = start
+        while k < n_c and m < tile:
+            if c_j[k] >= 0:
+                idx[m] = k
+                m += 1
+            k += 1
+        start = k
+        for c in range(65):
+            count[c] = 0
+        for a in range(m):
+            k = idx[a]
+            used = mask[c_i[k]] | mask[c_j[k]]
+            c = 0
+            while c < 64 and (used >> c) & 1:
+                c += 1
+            colour[a] = c
+            count[c + 1] += 1
+            if c < 64:
+                bit = np.int64(1) << c
+                mask[c_i[k]] |= bit
+                mask[c_j[k]] |= bit
+        for c in range(64):
+            count[c + 1] += count[c]
+        for a in range(m):
+            out_order[q + count[colour[a]]] = idx[a]
+            count[colour[a]] += 1
+        for a in range(m):
+            k = idx[a]
+            mask[c_i[k]] = 0
+            mask[c_j[k]] = 0
+        q += m
+    for k in range(n_c):
+        if c_j[k] < 0:
+            out_order[q] = k
+            q += 1
+    return n_g
+
+
 @njit(cache=True, fastmath=True, error_model="numpy")
 def nlgs(
-    n_c, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias, c_mu,
-    rn, rt, vx, vy, om, inv_mass, inv_inertia,
+    n_c, n_g, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
+    c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
     wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
-    tol, max_iter, norm,
+    tol, max_iter, norm, coupled,
 ):  # fmt: skip
     """Gauss-Seidel sweeps until convergence; velocities are updated after every local solve.
 
-    On entry (vx, vy, om, wall velocities) must equal v_free + M^-1 H r for
-    the entry impulses (rn, rt). Returns (iterations, residual, converged).
+    coupled: some point may have W_nt != 0 (polygons), so the exact 2x2
+    :func:`local_solve` is used; otherwise (disks and walls: W_nt = 0, the arm
+    is parallel to n) the exact solution is the branchless
+    r_n = max(0, -b_n/W_nn), r_t = clip(-b_t/W_tt, -mu r_n, mu r_n).
+
+    Points [0, n_g) join two grains, points [n_g, n_c) a grain (i) and a wall
+    (j = -1 - w). On entry (vx, vy, om, wall velocities) must equal
+    v_free + M^-1 H r for the entry impulses (rn, rt).
+    Returns (iterations, residual, converged).
     """
     if n_c == 0:
         return 0, 0.0, True
@@ -228,24 +303,19 @@ def nlgs(
         sum_r = 0.0
         sum_abs_r = 0.0
         max_d = 0.0
-        for k in range(n_c):
+        for k in range(n_g):
             i = c_i[k]
             j = c_j[k]
             nx = c_nx[k]
             ny = c_ny[k]
             cni = c_cni[k]
             cti = c_cti[k]
-            if j >= 0:
-                dvx = vx[j] - vx[i]
-                dvy = vy[j] - vy[i]
-                un = dvx * nx + dvy * ny + om[j] * c_cnj[k] - om[i] * cni
-                ut = -dvx * ny + dvy * nx + om[j] * c_ctj[k] - om[i] * cti
-            else:
-                w = -1 - j
-                dvx = wall_vx[w] - vx[i]
-                dvy = wall_vy[w] - vy[i]
-                un = dvx * nx + dvy * ny - om[i] * cni
-                ut = -dvx * ny + dvy * nx - om[i] * cti
+            cnj = c_cnj[k]
+            ctj = c_ctj[k]
+            dvx = vx[j] - vx[i]
+            dvy = vy[j] - vy[i]
+            un = dvx * nx + dvy * ny + om[j] * cnj - om[i] * cni
+            ut = -dvx * ny + dvy * nx + om[j] * ctj - om[i] * cti
             wnn = c_wnn[k]
             wtt = c_wtt[k]
             wnt = c_wnt[k]
@@ -253,28 +323,26 @@ def nlgs(
             rt0 = rt[k]
             bn = un - wnn * rn0 - wnt * rt0 + c_bias[k]
             bt = ut - wnt * rn0 - wtt * rt0
-            rn1, rt1 = local_solve(wnn, wtt, wnt, bn, bt, c_mu[k])
+            if coupled:
+                rn1, rt1 = local_solve(wnn, wtt, wnt, bn, bt, c_mu[k])
+            else:
+                rn1 = max(0.0, -bn / wnn)
+                lim = c_mu[k] * rn1
+                rt1 = min(max(-bt / wtt, -lim), lim)
             drn = rn1 - rn0
             drt = rt1 - rt0
             rn[k] = rn1
             rt[k] = rt1
-            if drn != 0.0 or drt != 0.0:
-                px = drn * nx - drt * ny
-                py = drn * ny + drt * nx
-                mi = inv_mass[i]
-                vx[i] -= mi * px
-                vy[i] -= mi * py
-                om[i] -= inv_inertia[i] * (drn * cni + drt * cti)
-                if j >= 0:
-                    mj = inv_mass[j]
-                    vx[j] += mj * px
-                    vy[j] += mj * py
-                    om[j] += inv_inertia[j] * (drn * c_cnj[k] + drt * c_ctj[k])
-                else:
-                    w = -1 - j
-                    ds = wall_inv_mass[w] * (px * wall_nx[w] + py * wall_ny[w])
-                    wall_vx[w] += ds * wall_nx[w]
-                    wall_vy[w] += ds * wall_ny[w]
+            px = drn * nx - drt * ny
+            py = drn * ny + drt * nx
+            mi = inv_mass[i]
+            mj = inv_mass[j]
+            vx[i] -= mi * px
+            vy[i] -= mi * py
+            om[i] -= inv_inertia[i] * (drn * cni + drt * cti)
+            vx[j] += mj * px
+            vy[j] += mj * py
+            om[j] += inv_inertia[j] * (drn * cnj + drt * ctj)
             a = wnn * drn
             b = wtt * drt
             d2 = a * a + b * b
@@ -285,8 +353,55 @@ def nlgs(
             sum_r += r2
             if norm == 1:
                 sum_abs_r += math.sqrt(r2)
-                if d2 > max_d:
-                    max_d = d2
+                max_d = max(max_d, d2)
+        for k in range(n_g, n_c):
+            i = c_i[k]
+            w = -1 - c_j[k]
+            nx = c_nx[k]
+            ny = c_ny[k]
+            cni = c_cni[k]
+            cti = c_cti[k]
+            dvx = wall_vx[w] - vx[i]
+            dvy = wall_vy[w] - vy[i]
+            un = dvx * nx + dvy * ny - om[i] * cni
+            ut = -dvx * ny + dvy * nx - om[i] * cti
+            wnn = c_wnn[k]
+            wtt = c_wtt[k]
+            wnt = c_wnt[k]
+            rn0 = rn[k]
+            rt0 = rt[k]
+            bn = un - wnn * rn0 - wnt * rt0 + c_bias[k]
+            bt = ut - wnt * rn0 - wtt * rt0
+            if coupled:
+                rn1, rt1 = local_solve(wnn, wtt, wnt, bn, bt, c_mu[k])
+            else:
+                rn1 = max(0.0, -bn / wnn)
+                lim = c_mu[k] * rn1
+                rt1 = min(max(-bt / wtt, -lim), lim)
+            drn = rn1 - rn0
+            drt = rt1 - rt0
+            rn[k] = rn1
+            rt[k] = rt1
+            px = drn * nx - drt * ny
+            py = drn * ny + drt * nx
+            mi = inv_mass[i]
+            vx[i] -= mi * px
+            vy[i] -= mi * py
+            om[i] -= inv_inertia[i] * (drn * cni + drt * cti)
+            ds = wall_inv_mass[w] * (px * wall_nx[w] + py * wall_ny[w])
+            wall_vx[w] += ds * wall_nx[w]
+            wall_vy[w] += ds * wall_ny[w]
+            a = wnn * drn
+            b = wtt * drt
+            d2 = a * a + b * b
+            sum_d += d2
+            a = wnn * rn1
+            b = wtt * rt1
+            r2 = a * a + b * b
+            sum_r += r2
+            if norm == 1:
+                sum_abs_r += math.sqrt(r2)
+                max_d = max(max_d, d2)
         if sum_r <= 0.0:
             res = 0.0
             converged = True
