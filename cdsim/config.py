@@ -64,6 +64,9 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
       kind: free                 duration: number > 0, s                 R
       kind: isotropic            confining_stress: number > 0, Pa        R
         (sample only)            max_duration: number > 0, s             20.0
+                                 strain_rate: number > 0, 1/s, rate of   auto
+                                   the homothetic first phase (auto:
+                                   walls at most 2 % of d_min per step)
                                  until: mapping, all keys optional       (defaults)
                                    kinetic_energy: > 0, kinetic energy   1e-6
                                      / (confining_stress x box area)
@@ -171,7 +174,15 @@ SIZE_CLASS_KEYS = ("diameter", "fraction")
 SOLVER_KEYS = ("dt", "tolerance", "max_iterations", "theta", "norm", "alert", "verlet_skin")
 STAGE_KEYS = {
     "free": ("name", "kind", "duration", "every"),
-    "isotropic": ("name", "kind", "confining_stress", "max_duration", "until", "every"),
+    "isotropic": (
+        "name",
+        "kind",
+        "confining_stress",
+        "max_duration",
+        "strain_rate",
+        "until",
+        "every",
+    ),
     "biaxial": ("name", "kind", "confining_stress", "velocity", "until", "max_duration", "every"),
 }
 ISOTROPIC_UNTIL_KEYS = ("kinetic_energy", "stress_error", "checks", "check_every")
@@ -274,6 +285,7 @@ class StageSpec:
     max_duration: float | None = None  # s, isotropic (always set) and biaxial (optional)
     until: Until | None = None  # isotropic (always set) and biaxial
     every: int | None = None  # record every n-th step; None: output.every
+    strain_rate: float | None = None  # 1/s, isotropic homothetic phase; None: auto
 
 
 @dataclass(frozen=True)
@@ -787,6 +799,7 @@ def _parse_stage(item: Any, path: str, generated: bool) -> StageSpec:
             kind,
             confining_stress=s.get("confining_stress", _POSITIVE),
             max_duration=s.get("max_duration", _POSITIVE, DEFAULT_ISOTROPIC_MAX_DURATION),
+            strain_rate=s.get("strain_rate", _POSITIVE, None),
             until=_parse_isotropic_until(s),
             every=every,
         )

@@ -188,7 +188,8 @@ def engine_state(data: Data, stage: StageState) -> dict[str, np.ndarray]:
     st["wall_reaction"] = data.wall_reaction.reshape(-1).copy()
     st["clock"] = np.array([data.time, stage.start_time, stage.h0, stage.l0], np.float64)
     st["counters"] = np.array(
-        [data.step, stage.index, stage.steps, stage.ok_checks, int(stage.done)], np.int64
+        [data.step, stage.index, stage.steps, stage.ok_checks, int(stage.done), stage.phase],
+        np.int64,
     )
     return st
 
@@ -204,7 +205,7 @@ def restore_state(data: Data, st: dict[str, np.ndarray]) -> StageState:
     data.list_valid = False
     return StageState(
         index=int(c[1]), steps=int(c[2]), start_time=float(st["clock"][1]), ok_checks=int(c[3]),
-        h0=float(st["clock"][2]), l0=float(st["clock"][3]), done=bool(c[4]),
+        h0=float(st["clock"][2]), l0=float(st["clock"][3]), done=bool(c[4]), phase=int(c[5]),
     )  # fmt: skip
 
 
@@ -359,7 +360,7 @@ def run_config(
             for si in range(first, len(config.stages)):
                 spec = config.stages[si]
                 box = spec.kind in ("isotropic", "biaxial")
-                smodel = stage_model(model, spec.kind, scene.wall_mass) if box else model
+                smodel = stage_model(model, spec.kind, scene.wall_mass, 0) if box else model
                 if stage_state.index != si or stage_state.steps == 0:
                     stage_state = StageState(index=si)
                     start_stage(smodel, data, spec.kind, stage_state, spec.velocity or 0.0)
@@ -382,18 +383,19 @@ def run_config(
                         intr.flag = True
 
                 u = spec.until
+                iso = {}
+                if spec.kind == "isotropic":  # the config always fills an isotropic until
+                    iso = dict(kinetic_tol=u.kinetic_energy, stress_tol=u.stress_error,
+                               checks=u.checks, check_every=u.check_every)  # fmt: skip
                 run_stage(
-                    smodel, data, name=spec.name, kind=spec.kind, state=stage_state,
+                    model, data, name=spec.name, kind=spec.kind, state=stage_state,
                     every=spec.every or outp.every, on_record=on_record,
                     duration=spec.duration if spec.kind == "free" else (u.duration if u else None),
                     confining_stress=spec.confining_stress or 0.0, velocity=spec.velocity or 0.0,
                     max_duration=spec.max_duration,
                     until_eq=u.eq if u else None, until_e1=u.e1 if u else None,
-                    kinetic_tol=(u.kinetic_energy if u and u.kinetic_energy else 1e-6),
-                    stress_tol=(u.stress_error if u and u.stress_error else 0.01),
-                    checks=(u.checks if u and u.checks else 10),
-                    check_every=(u.check_every if u and u.check_every else 50),
-                    mean_diameter=scene.mean_diameter, stop_requested=lambda: intr.flag,
+                    mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass,
+                    strain_rate=spec.strain_rate, stop_requested=lambda: intr.flag, **iso,
                 )  # fmt: skip
                 if intr.flag and not stage_state.done:
                     rep.say(

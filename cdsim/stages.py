@@ -10,15 +10,23 @@ consecutive equilibrium checks, the strain reference) lives in
 Box samples have four walls, in this order: left (normal +x), right (-x),
 bottom (+y), top (-y).
 
-- isotropic: the left and bottom walls are fixed; right and top carry the
-  confining stress sigma0 as forces sigma0 x (current side length) along their
-  normals, updated every step (one moving wall per direction keeps the
-  compaction close to homothetic; in equilibrium the fixed walls react
-  sigma0). Equilibrium (documented criterion), tested every ``check_every``
-  steps and required on ``checks`` consecutive tests:
-  kinetic energy / (sigma0 x box area) < ``kinetic_energy`` and every wall's
-  normal reaction within ``stress_error`` (relative) of sigma0 x its length.
-  The stage stops there or at ``max_duration`` (then a warning).
+- isotropic: the left and bottom walls are fixed, the right and top walls
+  move, in two phases. Phase 0 (homothetic): the right and top walls move in
+  at velocities strain_rate x (box width, height), each slowed by the factor
+  clip(1 - s_w/sigma0, 0.02, 1) as its own stress s_w grows, so the box keeps
+  its aspect ratio while the loose packing densifies (force-driven walls from
+  a loose lattice compact the shorter direction much faster: h/l went from 2
+  to 2.6). Auto strain_rate: the faster wall moves at most 2 % of the
+  smallest diameter per step. When both stresses exceed 0.9 sigma0, phase 1
+  (stress control): the right and top walls carry forces sigma0 x (current
+  side length) along their normals, updated every step; in equilibrium the
+  fixed walls react sigma0. Equilibrium (documented criterion), tested every
+  ``check_every`` steps of phase 1 and required on ``checks`` consecutive
+  tests: kinetic energy of the non-rattler grains (those with at least two
+  force-carrying contacts: a rattler in zero gravity keeps flying in its
+  cage) / (sigma0 x box area) < ``kinetic_energy`` and every wall's normal
+  reaction within ``stress_error`` (relative) of sigma0 x its length. The
+  stage stops there or at ``max_duration`` (then a warning).
 - biaxial: the bottom is fixed, the top moves down at ``velocity``, the
   lateral walls carry sigma0 x current height; strains e1 = -ln(h/h0),
   e2 = -ln(l/l0), eq = e1 - e2 are measured from the stage's start; the stage
@@ -57,6 +65,7 @@ class StageState:
     h0: float = 0.0  # m, box height at the stage start (strain reference)
     l0: float = 0.0  # m, box width at the stage start
     done: bool = False
+    phase: int = 0  # isotropic: 0 homothetic (velocity), 1 stress control
     reason: str = ""
 
 
@@ -112,15 +121,45 @@ def with_wall_drives(model: Model, modes, masses) -> Model:
     return replace(model, wall_mode=modes, wall_inv_mass=inv)
 
 
-def stage_model(model: Model, kind: str, wall_mass: np.ndarray) -> Model:
-    """Wall drives of a box stage: isotropic (R, T force), biaxial (L, R force; T velocity)."""
-    if kind == "isotropic":
+def stage_model(model: Model, kind: str, wall_mass: np.ndarray, phase: int = 1) -> Model:
+    """Wall drives of a box stage.
+
+    isotropic phase 0: right and top at imposed velocity; phase 1: right and
+    top force-driven; biaxial: left and right force-driven, top at imposed
+    velocity. The left (isotropic only) and bottom walls are fixed.
+    """
+    if kind == "isotropic" and phase == 0:
+        modes = [WALL_FIXED, WALL_VELOCITY, WALL_FIXED, WALL_VELOCITY]
+    elif kind == "isotropic":
         modes = [WALL_FIXED, WALL_FORCE, WALL_FIXED, WALL_FORCE]
     elif kind == "biaxial":
         modes = [WALL_FORCE, WALL_FORCE, WALL_FIXED, WALL_VELOCITY]
     else:
         return model
     return with_wall_drives(model, modes, wall_mass)
+
+
+def auto_strain_rate(model: Model, width: float, height: float) -> float:
+    """Homothetic compaction rate (1/s): the faster wall moves 2 % of d_min per step."""
+    dmin = 2.0 * float(model.body_radius.min())
+    return 0.02 * dmin / model.dt / max(width, height)
+
+
+def active_kinetic_energy(model: Model, data: Data) -> float:
+    """Kinetic energy (J) of the grains with at least two force-carrying contacts."""
+    c = data.contacts
+    nc = c.count
+    loaded = data.contact_rn[:nc] > 0.0
+    i = c.i[:nc][loaded]
+    j = c.j[:nc][loaded]
+    count = np.bincount(i, minlength=model.n_bodies) + np.bincount(
+        j[j >= 0], minlength=model.n_bodies
+    )
+    m = count >= 2
+    v2 = data.body_vx[m] ** 2 + data.body_vy[m] ** 2
+    return float(
+        0.5 * np.sum(model.body_mass[m] * v2 + model.body_inertia[m] * data.body_omega[m] ** 2)
+    )
 
 
 def set_box_forces(model: Model, data: Data, sigma0: float) -> None:
@@ -148,6 +187,7 @@ def start_stage(model: Model, data: Data, kind: str, state: StageState, velocity
     if kind == "biaxial":
         data.wall_vx[TOP] = 0.0
         data.wall_vy[TOP] = -velocity
+    state.phase = 0 if kind == "isotropic" else 1
 
 
 def run_stage(
@@ -170,15 +210,40 @@ def run_stage(
     checks: int = 10,
     check_every: int = 50,
     mean_diameter: float = 1.0,
+    wall_mass: np.ndarray | None = None,
+    strain_rate: float | None = None,
     stop_requested: Callable[[], bool] = lambda: False,
 ) -> StageState:
-    """Run one stage to its end, or until stop_requested() is true at the end of a step."""
+    """Run one stage to its end, or until stop_requested() is true at the end of a step.
+
+    `model` is the scene's base model; box stages derive their wall drives
+    from it (:func:`stage_model`) with the force-driven walls' masses
+    `wall_mass`.
+    """
     box = kind in ("isotropic", "biaxial")
+    base = model
+    if box:
+        model = stage_model(base, kind, wall_mass, state.phase)
     h = model.dt
     warned = False
+    rate = 0.0
+    if kind == "isotropic":
+        rate = strain_rate or auto_strain_rate(base, state.l0, state.h0)
     while not state.done:
         if box:
             set_box_forces(model, data, confining_stress)
+        if kind == "isotropic" and state.phase == 0:
+            width, height = box_dimensions(data)
+            r = data.wall_reaction
+            s_right = -r[RIGHT, 0] / height / confining_stress
+            s_top = -r[TOP, 1] / width / confining_stress
+            if s_right >= 0.9 and s_top >= 0.9:
+                state.phase = 1
+                model = stage_model(base, kind, wall_mass, 1)
+                data.wall_vx[RIGHT] = data.wall_vy[TOP] = 0.0
+            else:
+                data.wall_vx[RIGHT] = -rate * width * min(1.0, max(0.02, 1.0 - s_right))
+                data.wall_vy[TOP] = -rate * height * min(1.0, max(0.02, 1.0 - s_top))
         step(model, data)
         state.steps += 1
         stage_time = data.time - state.start_time
@@ -197,8 +262,8 @@ def run_stage(
             if stage_time >= duration - 0.5 * h:
                 state.done, state.reason = True, "duration reached"
         elif kind == "isotropic":
-            if state.steps % check_every == 0:
-                ke = kinetic_energy(model, data) / (confining_stress * width * height)
+            if state.phase == 1 and state.steps % check_every == 0:
+                ke = active_kinetic_energy(model, data) / (confining_stress * width * height)
                 r = data.wall_reaction
                 loads = (
                     r[LEFT, 0] / height,

@@ -95,7 +95,7 @@ def main() -> None:
     a = ap.parse_args()
     model, data, wall_mass = build(a.shape, a.n, a.dt, a.tol, a.seed)
     # compile outside the timings
-    m_iso = stage_model(model, "isotropic", wall_mass)
+    m_iso = stage_model(model, "isotropic", wall_mass, 1)
     start_stage(m_iso, data, "isotropic", StageState(), 0.0)
     step(m_iso, data)
     rows = []
