@@ -1,0 +1,124 @@
+"""End to end on small samples: generation, compaction to equilibrium, biaxial compression."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cdsim import read_run
+from cdsim.analysis import curves
+from cdsim.config import parse_text
+from cdsim.run import run_config
+
+SIGMA0 = 1.0e4
+VELOCITY = 0.01
+
+CONFIG = """
+name: tiny-{shape}
+seed: 3
+density: 2600.0
+friction: {{grain_grain: 0.4, grain_wall: 0.0}}
+sample:
+  shape: {shape}
+  {sides}
+  count: {count}
+  size_classes:
+    - {{diameter: 0.025, fraction: 0.5}}
+    - {{diameter: 0.0375, fraction: 0.34}}
+    - {{diameter: 0.05, fraction: 0.16}}
+  aspect_ratio: 2.0
+solver: {{dt: 1.0e-3, tolerance: 1.0e-5, max_iterations: 5000}}
+stages:
+  - name: compaction
+    kind: isotropic
+    confining_stress: 1.0e4
+    max_duration: 6.0
+    until: {{kinetic_energy: 1.0e-7, stress_error: 0.005, checks: 5, check_every: 20}}
+  - name: shear
+    kind: biaxial
+    confining_stress: 1.0e4
+    velocity: 0.01
+    until: {{eq: 0.01}}
+output: {{every: 20}}
+"""
+
+CONTACT_COLUMNS = {"i", "j", "kind", "x", "y", "nx", "ny", "fn", "ft", "gap", "lx", "ly", "contact"}
+BODY_COLUMNS = {"x", "y", "angle", "vx", "vy", "omega", "shape", "diameter"}
+WALL_COLUMNS = {"name", "x", "y", "nx", "ny", "fx", "fy"}
+
+
+@pytest.fixture(scope="module", params=["disk", "polygon"])
+def tiny_run(request, tmp_path_factory):
+    shape = request.param
+    text = CONFIG.format(
+        shape=shape,
+        sides="sides: 5" if shape == "polygon" else "",
+        count=80 if shape == "disk" else 60,
+    )
+    config = parse_text(text, source=f"tiny-{shape}.yaml")
+    out = tmp_path_factory.mktemp("run") / f"tiny-{shape}.h5"
+    run_config(config, out, quiet=True)
+    run = read_run(out)
+    yield shape, run
+    run.close()
+
+
+def test_run_file_has_the_contract_columns(tiny_run):
+    shape, run = tiny_run
+    assert {"step", "time", "stage", "iterations", "residual"} <= set(run.steps.columns)
+    k = len(run) - 1
+    assert CONTACT_COLUMNS <= set(run.contacts(k).columns)
+    assert BODY_COLUMNS <= set(run.bodies(k).columns)
+    assert WALL_COLUMNS <= set(run.walls(k).columns)
+    assert list(run.walls(k)["name"]) == ["left", "right", "bottom", "top"]
+    kinds = set(run.contacts(k)["kind"])
+    if shape == "disk":
+        assert kinds <= {"disk-disk", "disk-wall"}
+    else:
+        assert kinds <= {"vertex-edge", "edge-edge", "polygon-wall"}
+        assert "edge-edge" in kinds
+    assert run.config["name"] == f"tiny-{shape}"
+
+
+def test_compaction_ends_in_equilibrium(tiny_run):
+    _, run = tiny_run
+    steps = run.steps
+    iso = steps.index[steps["stage"] == "compaction"]
+    assert len(iso) > 0
+    cv = curves(run)
+    end = cv.loc[iso[-1]]
+    # internal stress from the contact table equals the wall stress (force over length), and
+    # the wall stress is isotropic. (The internal sxy need not vanish in a small sample: rigid
+    # walls can carry a couple when the force centroids on the left and right walls differ.)
+    assert end["sxx"] == pytest.approx(end["sxx_walls"], rel=0.01)
+    assert end["syy"] == pytest.approx(end["syy_walls"], rel=0.01)
+    assert end["p_walls"] == pytest.approx(SIGMA0, rel=0.01)
+    assert end["q_over_p_walls"] < 0.01
+    # the packing is dense and the box kept its aspect ratio
+    assert end["phi"] > 0.7
+    start = cv.iloc[0]
+    assert end["h"] / end["l"] == pytest.approx(start["h"] / start["l"], rel=0.1)
+
+
+def test_biaxial_walls_move_and_hold_as_imposed(tiny_run):
+    _, run = tiny_run
+    steps = run.steps
+    bi = steps.index[steps["stage"] == "shear"]
+    assert steps.loc[bi[-1], "eq"] >= 0.01
+    t = steps.loc[bi, "time"].to_numpy()
+    y_top = np.array([run.walls(k).set_index("name").loc["top", "y"] for k in bi])
+    # the top wall moves down at the imposed velocity, exactly
+    t0 = steps.loc[bi[0] - 1, "time"]
+    y0 = run.walls(bi[0] - 1).set_index("name").loc["top", "y"]
+    assert np.allclose(y_top, y0 - VELOCITY * (t - t0), rtol=0, atol=1e-12)
+    bottom = np.array([run.walls(k).set_index("name").loc["bottom", "y"] for k in bi])
+    assert np.all(bottom == bottom[0])
+    # the lateral walls carry sigma0 x height (their imposed force) and hold it on average
+    sxx = steps.loc[bi, "sxx_walls"].to_numpy()
+    assert np.mean(sxx) == pytest.approx(SIGMA0, rel=0.02)
+    for k in bi:
+        w = run.walls(k).set_index("name")
+        h = w.loc["top", "y"] - w.loc["bottom", "y"]
+        assert w.loc["left", "force"] == pytest.approx(SIGMA0 * h, rel=1e-3)
+    # shearing builds a deviator
+    assert steps.loc[bi[-1], "q_over_p_walls"] > 0.05
