@@ -278,24 +278,24 @@ def solve(model: Model, data: Data) -> None:
     data.wall_reaction = wall_reactions(model, data)
 
 
+@njit(cache=True)
+def _wall_reactions(n_c, c_j, c_nx, c_ny, rn, rt, h, out):
+    for k in range(n_c):
+        j = c_j[k]
+        if j < 0:
+            w = -1 - j
+            # impulse on the wall is rn n + rt t; the wall's force on the grain is its opposite
+            out[w, 0] -= (rn[k] * c_nx[k] - rt[k] * c_ny[k]) / h
+            out[w, 1] -= (rn[k] * c_ny[k] + rt[k] * c_nx[k]) / h
+
+
 def wall_reactions(model: Model, data: Data) -> np.ndarray:
     """(nw, 2) force of each wall on the grains (N) from the stored impulses."""
     buf = data.contacts
-    nc = buf.count
     out = np.zeros((model.n_walls, 2))
-    if model.n_walls == 0 or nc == 0:
-        return out
-    j = buf.j[:nc]
-    m = j < 0
-    w = -1 - j[m]
-    rn = data.contact_rn[m]
-    rt = data.contact_rt[m]
-    nx, ny = buf.nx[:nc][m], buf.ny[:nc][m]
-    # impulse on the wall is rn n + rt t; the wall's force on the grain is its opposite
-    fx = -(rn * nx - rt * ny) / model.dt
-    fy = -(rn * ny + rt * nx) / model.dt
-    np.add.at(out[:, 0], w, fx)
-    np.add.at(out[:, 1], w, fy)
+    if model.n_walls and buf.count:
+        _wall_reactions(buf.count, buf.j, buf.nx, buf.ny, data.contact_rn, data.contact_rt,
+                        model.dt, out)  # fmt: skip
     return out
 
 
@@ -312,13 +312,19 @@ def step(model: Model, data: Data) -> None:
     data.step += 1
 
 
+@njit(cache=True)
+def _normal_only(mode, nx, ny, vx, vy):
+    for w in range(mode.size):
+        if mode[w] == WALL_FORCE:
+            s = vx[w] * nx[w] + vy[w] * ny[w]
+            vx[w] = s * nx[w]
+            vy[w] = s * ny[w]
+
+
 def enforce_wall_modes(model: Model, data: Data) -> None:
     """Force-driven walls keep only their normal velocity (round-off guard)."""
-    m = model.wall_mode == WALL_FORCE
-    if np.any(m):
-        s = data.wall_vx[m] * model.wall_nx[m] + data.wall_vy[m] * model.wall_ny[m]
-        data.wall_vx[m] = s * model.wall_nx[m]
-        data.wall_vy[m] = s * model.wall_ny[m]
+    if model.n_walls:
+        _normal_only(model.wall_mode, model.wall_nx, model.wall_ny, data.wall_vx, data.wall_vy)
 
 
 def kinetic_energy(model: Model, data: Data) -> float:
