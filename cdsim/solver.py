@@ -278,9 +278,13 @@ def nlgs(
     n_c, n_g, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
     c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
     wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
-    tol, max_iter, norm, coupled,
+    tol, max_iter, norm, coupled, grain_friction, wall_friction,
 ):  # fmt: skip
     """Gauss-Seidel sweeps until convergence; velocities are updated after every local solve.
+
+    grain_friction / wall_friction: False when every grain-grain / grain-wall
+    point is frictionless; their loop then does the normal part only (r_t = 0,
+    r_n = max(0, -b_n/W_nn) is then exact whatever W_nt), no friction work.
 
     coupled: some point may have W_nt != 0 (polygons), so the exact 2x2
     :func:`local_solve` is used; otherwise (disks and walls: W_nt = 0, the arm
@@ -303,7 +307,7 @@ def nlgs(
         sum_r = 0.0
         sum_abs_r = 0.0
         max_d = 0.0
-        for k in range(n_g):
+        for k in range(n_g if grain_friction else 0):
             i = c_i[k]
             j = c_j[k]
             nx = c_nx[k]
@@ -354,7 +358,35 @@ def nlgs(
             if norm == 1:
                 sum_abs_r += math.sqrt(r2)
                 max_d = max(max_d, d2)
-        for k in range(n_g, n_c):
+        for k in range(0 if grain_friction else n_g):
+            i = c_i[k]
+            j = c_j[k]
+            nx = c_nx[k]
+            ny = c_ny[k]
+            cni = c_cni[k]
+            cnj = c_cnj[k]
+            un = (vx[j] - vx[i]) * nx + (vy[j] - vy[i]) * ny + om[j] * cnj - om[i] * cni
+            wnn = c_wnn[k]
+            rn0 = rn[k]
+            rn1 = max(0.0, (wnn * rn0 - un - c_bias[k]) / wnn)
+            drn = rn1 - rn0
+            rn[k] = rn1
+            mi = inv_mass[i]
+            mj = inv_mass[j]
+            vx[i] -= mi * drn * nx
+            vy[i] -= mi * drn * ny
+            om[i] -= inv_inertia[i] * drn * cni
+            vx[j] += mj * drn * nx
+            vy[j] += mj * drn * ny
+            om[j] += inv_inertia[j] * drn * cnj
+            d2 = (wnn * drn) ** 2
+            sum_d += d2
+            r2 = (wnn * rn1) ** 2
+            sum_r += r2
+            if norm == 1:
+                sum_abs_r += math.sqrt(r2)
+                max_d = max(max_d, d2)
+        for k in range(n_g, n_c if wall_friction else n_g):
             i = c_i[k]
             w = -1 - c_j[k]
             nx = c_nx[k]
@@ -398,6 +430,32 @@ def nlgs(
             a = wnn * rn1
             b = wtt * rt1
             r2 = a * a + b * b
+            sum_r += r2
+            if norm == 1:
+                sum_abs_r += math.sqrt(r2)
+                max_d = max(max_d, d2)
+        for k in range(n_c if wall_friction else n_g, n_c):
+            i = c_i[k]
+            w = -1 - c_j[k]
+            nx = c_nx[k]
+            ny = c_ny[k]
+            cni = c_cni[k]
+            un = (wall_vx[w] - vx[i]) * nx + (wall_vy[w] - vy[i]) * ny - om[i] * cni
+            wnn = c_wnn[k]
+            rn0 = rn[k]
+            rn1 = max(0.0, (wnn * rn0 - un - c_bias[k]) / wnn)
+            drn = rn1 - rn0
+            rn[k] = rn1
+            mi = inv_mass[i]
+            vx[i] -= mi * drn * nx
+            vy[i] -= mi * drn * ny
+            om[i] -= inv_inertia[i] * drn * cni
+            ds = wall_inv_mass[w] * drn * (nx * wall_nx[w] + ny * wall_ny[w])
+            wall_vx[w] += ds * wall_nx[w]
+            wall_vy[w] += ds * wall_ny[w]
+            d2 = (wnn * drn) ** 2
+            sum_d += d2
+            r2 = (wnn * rn1) ** 2
             sum_r += r2
             if norm == 1:
                 sum_abs_r += math.sqrt(r2)
