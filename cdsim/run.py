@@ -277,7 +277,7 @@ class _Reporter:
         self.say(
             f"[{p.stage}] step {p.step} t {p.time:.4f} s{strain} q/p(walls) "
             f"{p.q_over_p_walls:.4f} contacts {p.n_contacts} it {p.iterations} "
-            f"res {p.residual:.1e}{eta}"
+            f"res {p.residual:.1e} wall {_fmt_seconds(now - self.t0)}{eta}"
         )
 
 
@@ -312,7 +312,7 @@ def run_config(
     stop_after: Callable[[Progress], bool] | None = None,
 ) -> Path:
     """Run every stage of config into the run file `out`; returns its path."""
-    from .runfile import RunWriter, read_run
+    from .runfile import RunFileError, RunWriter, read_run
 
     out = Path(out)
     scene = build_scene(config)
@@ -323,16 +323,23 @@ def run_config(
     if resume:
         if not out.exists():
             raise FileNotFoundError(f"{out}: no run file to resume")
-        writer, n = RunWriter.resume(out, config_hash=chash)
-        if n > 0:
-            with read_run(out) as run:
-                st = run.state(n - 1)
+        # Read the resume point before the writer opens the file: HDF5 refuses to open
+        # a file a second time in one process while the writer holds it.
+        with read_run(out) as run:
+            same = run.attrs.get("config_hash") == chash
+            n = len(run)
+            st = run.state(n - 1) if same and n else None
+        if st is not None:
             stage_state = restore_state(data, st)
-            rep.say(f"resuming {out} after record {n - 1} (step {data.step})")
-        if stage_state.done and stage_state.index == len(config.stages) - 1:
-            writer.close()
-            rep.say("run already complete")
+        if same and stage_state.done and stage_state.index == len(config.stages) - 1:
+            rep.say(f"{out}: run already complete")  # the file is not even opened for writing
             return out
+        writer, n_written = RunWriter.resume(out, config_hash=chash)  # refuses another config
+        if n_written != n:
+            writer.close()
+            raise RunFileError(f"{out}: the run file changed while resuming (another writer?)")
+        if n:
+            rep.say(f"resuming {out} after record {n - 1} (step {data.step})")
     else:
         static = {
             "body_shape": model.body_shape, "body_sides": model.body_sides,
