@@ -2,11 +2,19 @@
 
 Exit status (contract): 0 success; 2 bad usage or an invalid config (message
 on stderr naming the key path, what is wrong and what is allowed; nothing is
-written); 1 a failure while running.
+written), or a run file that cannot be used (not one, too new, truncated, made
+from another config, exists without --force); 1 a failure while running
+(message on stderr), e.g. a write error (disk full): the run file keeps its
+complete records and ``--resume`` continues it. 130 (128 + SIGINT, the shell
+convention): ``cdsim run`` interrupted by Ctrl-C / SIGINT; it stops at the end
+of the current step, the file holds every record written so far, and the
+message on stderr gives the ``--resume`` command that continues it (to the same
+result, bit for bit).
 """
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -48,7 +56,19 @@ def check(config: str) -> None:
 @click.option("--force", is_flag=True, help="Overwrite an existing run file.")
 @click.option("--quiet", is_flag=True, help="Print nothing but errors.")
 def run(config: str, out: str | None, resume: bool, force: bool, quiet: bool) -> None:
-    """Run every stage of CONFIG.yaml into one HDF5 run file."""
+    """Run every stage of CONFIG.yaml into one HDF5 run file.
+
+    Ctrl-C stops at the end of the current step (exit status 130); --resume continues.
+    """
+    try:
+        _run(config, out, resume, force, quiet)
+    except KeyboardInterrupt as e:  # RunInterrupted (says where and how to resume), or earlier
+        click.echo(str(e) or "interrupted before the first step (continue with --resume)",
+                   err=True)  # fmt: skip
+        sys.exit(130)
+
+
+def _run(config: str, out: str | None, resume: bool, force: bool, quiet: bool) -> None:
     cfg = _load(config)
     if resume and force:
         click.echo("error: --resume and --force exclude each other", err=True)
@@ -61,16 +81,23 @@ def run(config: str, out: str | None, resume: bool, force: bool, quiet: bool) ->
     if resume and not path.exists():
         click.echo(f"error: {path}: no run file to resume", err=True)
         sys.exit(2)
-    from .run import run_config
+    from .run import RunWriteError, run_config
     from .runfile import RunFileError
 
     try:
         run_config(cfg, path, resume=resume, force=force, quiet=quiet)
+    except RunWriteError as e:
+        # HDF5 cannot close a file whose writes failed (it may crash or write more): leave
+        # it as a SIGKILL would, with its complete records, and exit at once.
+        click.echo(f"error: {e}", err=True)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(1)
     except RunFileError as e:
         click.echo(f"error: {e}", err=True)
         sys.exit(2 if resume else 1)
     except Exception as e:  # a failure while running: say what and where, exit 1
-        click.echo(f"error: run failed: {type(e).__name__}: {e}", err=True)
+        click.echo(f"error: run failed: {type(e).__name__}: {' '.join(str(e).split())}", err=True)
         sys.exit(1)
     if not quiet:
         click.echo(f"wrote {path}")

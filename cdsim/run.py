@@ -9,7 +9,9 @@ step. Each record holds the step row, the tables the config's ``output`` asks
 for (contacts, bodies, walls) and the full engine state, so that ``resume``
 continues from the last complete record and reproduces bit for bit what an
 uninterrupted run writes. A SIGINT (Ctrl-C) stops at the end of the current
-step; the file then holds every record written so far.
+step and raises :class:`RunInterrupted`; the file then holds every record
+written so far. A failed write (disk full, file size limit, I/O error) raises
+:class:`RunWriteError`; the file keeps its complete records (see there).
 
 Contact tables are on the configuration where the contacts were detected
 (x_m = x + (1 - theta) h v, i.e. x+ - theta h v+); their branch vectors use
@@ -18,7 +20,11 @@ the centres of that configuration, so sum f (x) l is the stress of the step.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import math
+import os
+import re
 import signal
 import sys
 import time
@@ -222,6 +228,42 @@ def step_row(p: Progress, stage_index: int) -> dict:
 
 
 # --- the run ---------------------------------------------------------------------------
+class RunInterrupted(KeyboardInterrupt):
+    """A SIGINT stopped the run at the end of a step; every record so far is in the file.
+
+    ``str()`` says where it stopped and how to continue (``--resume``).
+    """
+
+    def __init__(self, message: str, path: Path, step: int) -> None:
+        super().__init__(message)
+        self.path = path
+        self.step = step
+
+
+class RunWriteError(Exception):
+    """Writing a record failed (disk full, file size limit, I/O error).
+
+    The record being written is not committed: the file keeps exactly its
+    complete records, as after a SIGKILL, and ``--resume`` continues it once
+    there is room. The writer is left unclosed on purpose: after a failed
+    write HDF5 cannot close the file safely (it may crash, or write more into
+    it), so a process that gets this error should exit without closing it
+    (the command line calls ``os._exit``).
+    """
+
+
+def _write_failure(out: Path, k: int, exc: BaseException) -> RunWriteError:
+    """A one-line RunWriteError from an h5py/OS error (their messages span lines)."""
+    text = " ".join(str(exc).split())
+    m = re.search(r"errno = (\d+)", text)
+    errno_ = getattr(exc, "errno", None) or (int(m.group(1)) if m else None)
+    why = f"{os.strerror(errno_)} (errno {errno_})" if errno_ else text[:200]
+    return RunWriteError(
+        f"{out}: writing record {k} failed: {why}; the file keeps its {k} complete records "
+        "(free some space, then continue with --resume)"
+    )
+
+
 class _Interrupt:
     """SIGINT -> stop at the end of the current step."""
 
@@ -358,8 +400,9 @@ def run_config(
         writer = RunWriter.create(out, config_text=config.text, config_hash=chash, meta=meta,
                                   static=static, force=force)  # fmt: skip
     outp = config.output
-    try:
-        with _Interrupt() as intr:
+    failed: list[BaseException] = []
+    with _Interrupt() as intr:  # the writer is closed before the handler goes
+        try:
             first = stage_state.index
             if stage_state.done:
                 first += 1
@@ -374,13 +417,23 @@ def run_config(
                 rep.say(f"stage {si + 1}/{len(config.stages)}: {spec.name} ({spec.kind})")
 
                 def on_record(p: Progress, st: StageState, _m=smodel, spec=spec) -> None:
-                    writer.append(
+                    record = (
                         step_row(p, st.index),
                         contact_table(_m, data) if outp.contacts else None,
                         body_table(_m, data) if outp.bodies else None,
                         wall_table(_m, data) if outp.walls else None,
                         engine_state(data, st),
                     )
+                    # A failed write makes h5py print a traceback for each object it drops;
+                    # the RunWriteError's one line replaces them.
+                    held = io.StringIO()
+                    try:
+                        with contextlib.redirect_stderr(held):
+                            writer.append(*record)
+                    except (OSError, RuntimeError) as exc:  # h5py raises both for I/O errors
+                        failed.append(exc)
+                        raise _write_failure(out, len(writer), exc) from exc
+                    sys.stderr.write(held.getvalue())
                     for w in p.warnings:
                         rep.say(f"warning: {w}")
                     rep.progress(p, spec, force=p.last)
@@ -404,13 +457,14 @@ def run_config(
                     mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass,
                     strain_rate=spec.strain_rate, stop_requested=lambda: intr.flag, **iso,
                 )  # fmt: skip
-                if intr.flag and not stage_state.done:
-                    rep.say(
-                        f"interrupted at step {data.step}; every record so far is saved. "
-                        f"Continue with: cdsim run {config.source or 'CONFIG.yaml'} -o {out} "
-                        "--resume"
-                    )
-                    break
-    finally:
-        writer.close()
+                if intr.flag and not (stage_state.done and si == len(config.stages) - 1):
+                    raise RunInterrupted(
+                        f"interrupted at step {data.step}; the {len(writer)} records written "
+                        f"so far are in {out}. Continue with: cdsim run "
+                        f"{config.source or 'CONFIG.yaml'} -o {out} --resume",
+                        out, data.step,
+                    )  # fmt: skip
+        finally:
+            if not failed:  # after a failed write HDF5 cannot close the file (RunWriteError)
+                writer.close()
     return out
