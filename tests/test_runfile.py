@@ -352,7 +352,7 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
                 # every record whose append returned is there; at most one more
                 assert max(printed) + 1 <= n <= max(printed) + 2
             assert n >= committed_max + 1
-            for k in sorted({0, n // 2, max(n - 3, 0), max(n - 2, 0), n - 1} - {-1}):
+            for k in sorted({0, n // 2, max(n - 3, 0), max(n - 2, 0), n - 1}) if n else []:
                 _assert_record(run, k)
             committed_max = n - 1
     assert kills_after_appends >= 4
