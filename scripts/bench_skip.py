@@ -1,0 +1,145 @@
+"""What a scene does not need, it does not pay for: measured.
+
+Each line compares the engine's path with the work it skips, on the same
+state, in one run (medians of repeated timings):
+
+1. disks: the uncoupled branchless local solve against the exact 2x2 polygon
+   solve (what a disk scene would pay if it ran the polygon path);
+2. frictionless points: the normal-only sweep against the frictional sweep
+   with mu = 0 (same solution, friction work done for nothing);
+3. zero gravity: the free-velocity stage with g = 0 against g != 0;
+4. detection: the Verlet lists reused against a rebuild every step, and how
+   often the lists were rebuilt over a run;
+5. output: a run recording every step against every 100th step.
+
+    python scripts/bench_skip.py            # 1000 disks
+"""
+
+from __future__ import annotations
+
+import copy
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from bench_engine import build
+
+from cdsim import simulate, solver
+from cdsim.config import parse_text
+from cdsim.run import run_config
+from cdsim.stages import StageState, set_box_forces, stage_model, start_stage
+
+
+def median_time(fn, repeat: int = 7) -> float:
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return statistics.median(ts)
+
+
+def dense_state(n: int = 1000):
+    model, data, wall_mass = build("disk", n, 2e-4, 1.666e-4, 1)
+    m_iso = stage_model(model, "isotropic", wall_mass, 1)
+    start_stage(m_iso, data, "isotropic", StageState(), 0.0)
+    for _ in range(2500):
+        set_box_forces(m_iso, data, 1e4)
+        simulate.step(m_iso, data)
+    return m_iso, data
+
+
+def sweep_cost(model, data, sweeps: int, coupled: bool, grain_friction: bool, mu_zero: bool):
+    """Seconds for `sweeps` NLGS sweeps on a copy of the prepared state."""
+    d = copy.deepcopy(data)
+    simulate.predict(model, d)
+    simulate.detect(model, d)
+    simulate.prepare(model, d)
+    simulate.free_velocity(model, d)
+    w = d.scratch
+    nc = d.contacts.count
+    mu = np.zeros_like(w.mu) if mu_zero else w.mu
+
+    def run():
+        v = (d.body_vx.copy(), d.body_vy.copy(), d.body_omega.copy())
+        wv = (d.wall_vx.copy(), d.wall_vy.copy())
+        rn = np.zeros_like(w.rn)
+        rt = np.zeros_like(w.rt)
+        solver.nlgs(
+            nc, w.n_g, w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt,
+            w.bias, mu, rn, rt, *v, model.body_inv_mass, model.body_inv_inertia, *wv,
+            model.wall_nx, model.wall_ny, model.wall_inv_mass, 0.0, sweeps, 0, coupled,
+            grain_friction, False,
+        )  # fmt: skip
+
+    run()
+    return median_time(run), nc * sweeps
+
+
+def main() -> None:
+    model, data = dense_state()
+    sweeps = 200
+    rows = []
+    t_unc, upd = sweep_cost(model, data, sweeps, False, True, False)
+    t_cpl, _ = sweep_cost(model, data, sweeps, True, True, False)
+    rows.append(("disk points: branchless uncoupled solve", t_unc / upd * 1e9,
+                 "exact 2x2 polygon solve", t_cpl / upd * 1e9))  # fmt: skip
+    t_fl, _ = sweep_cost(model, data, sweeps, False, False, True)
+    t_fr, _ = sweep_cost(model, data, sweeps, False, True, True)
+    rows.append(("frictionless: normal-only sweep", t_fl / upd * 1e9,
+                 "frictional sweep with mu = 0", t_fr / upd * 1e9))  # fmt: skip
+    d = copy.deepcopy(data)
+    g0 = median_time(lambda: [simulate._free_velocity(
+        d.body_vx, d.body_vy, 0.0, 0.0, 1e-4, d.wall_vx, d.wall_vy, model.wall_nx,
+        model.wall_ny, d.wall_force, model.wall_inv_mass) for _ in range(100)])  # fmt: skip
+    g1 = median_time(lambda: [simulate._free_velocity(
+        d.body_vx, d.body_vy, 0.0, -1e-9, 1e-4, d.wall_vx, d.wall_vy, model.wall_nx,
+        model.wall_ny, d.wall_force, model.wall_inv_mass) for _ in range(100)])  # fmt: skip
+    rows.append(("zero gravity: free velocity (us/step)", g0 / 100 * 1e6,
+                 "with gravity (us/step)", g1 / 100 * 1e6))  # fmt: skip
+    d = copy.deepcopy(data)
+    t_reuse = []
+    t_build = []
+    for _ in range(200):
+        set_box_forces(model, d, 1e4)
+        simulate.predict(model, d)
+        t0 = time.perf_counter()
+        simulate.detect(model, d)
+        t_reuse.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        alert = simulate.effective_alert(model, d)
+        simulate.refresh_lists(model, d, alert, force=True)
+        t_build.append(time.perf_counter() - t0)
+        simulate.prepare(model, d)
+        simulate.free_velocity(model, d)
+        simulate.solve(model, d)
+        simulate.integrate(model, d)
+    rows.append(("detection with Verlet lists (ms/step)", 1e3 * statistics.median(t_reuse),
+                 "list rebuild alone (ms)", 1e3 * statistics.median(t_build)))  # fmt: skip
+    d = copy.deepcopy(data)
+    builds0 = d.list_builds
+    for _ in range(500):
+        set_box_forces(model, d, 1e4)
+        simulate.step(model, d)
+    print(f"Verlet lists: rebuilt {d.list_builds - builds0} times in 500 steps of compaction")
+    text = (Path(__file__).parents[1] / "configs/small/demo.yaml").read_text()
+    times = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for every in (1, 100):
+            cfg = parse_text(text.replace("output: {every: 50}", f"output: {{every: {every}}}"),
+                             source="demo.yaml")  # fmt: skip
+            t0 = time.perf_counter()
+            run_config(cfg, Path(tmp) / f"e{every}.h5", quiet=True)
+            times[every] = time.perf_counter() - t0
+    rows.append(("demo run, record every 100th step (s)", times[100],
+                 "record every step (s)", times[1]))  # fmt: skip
+    print(f"{'what the scene runs':45s} {'value':>10s}   {'what it skips':32s} {'value':>10s}")
+    for a, x, b, y in rows:
+        print(f"{a:45s} {x:10.3f}   {b:32s} {y:10.3f}")
+    print("(ns per contact update for the first two lines)")
+
+
+if __name__ == "__main__":
+    main()
