@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint quick reproduce bench bench-accuracy stress figures clean
+.PHONY: install demo test lint quick reproduce bench bench-accuracy bench-skip stress clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -41,14 +41,17 @@ quick: $(STAMP)
 
 ## make reproduce: S1 and S2 at full size (hours), then analysis and figures; resumable
 reproduce: $(STAMP)
-	test -f runs/pentagons.h5 && $(BIN)/cdsim run configs/pentagons.yaml --resume || $(BIN)/cdsim run configs/pentagons.yaml
-	test -f runs/disks.h5 && $(BIN)/cdsim run configs/disks.yaml --resume || $(BIN)/cdsim run configs/disks.yaml
+	if [ -f runs/pentagons.h5 ]; then $(BIN)/cdsim run configs/pentagons.yaml --resume; else $(BIN)/cdsim run configs/pentagons.yaml; fi
+	if [ -f runs/disks.h5 ]; then $(BIN)/cdsim run configs/disks.yaml --resume; else $(BIN)/cdsim run configs/disks.yaml; fi
 	$(BIN)/cdsim analyze runs/pentagons.h5
 	$(BIN)/cdsim analyze runs/disks.h5
 	$(BIN)/cdsim figures runs/pentagons.h5 runs/disks.h5 -o runs/figures
 
 bench: $(STAMP)
 	$(BIN)/python scripts/bench_engine.py
+
+bench-skip: $(STAMP)
+	cd scripts && ../$(BIN)/python bench_skip.py
 
 bench-accuracy: $(STAMP)
 	$(BIN)/python scripts/bench_accuracy.py
