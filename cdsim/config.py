@@ -58,6 +58,8 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
       norm                       quad | max                              quad
       alert                      number > 0, m                           - (engine picks)
       verlet_skin                number >= 0, m                          - (engine picks)
+      relaxation                 number in (0, 2), NLGS relaxation        1.0
+                                 (LMGC90's RELAX; 1 = plain NLGS)
     stages                       non-empty list; each has name (unique, R),
                                  kind (R) and every (integer >= 1, overrides
                                  output.every for the stage; -)
@@ -121,6 +123,7 @@ DEFAULT_TOLERANCE = 1.666e-4  # NLGS convergence criterion (dimensionless)
 DEFAULT_MAX_ITERATIONS = 10000
 DEFAULT_THETA = 0.5
 DEFAULT_NORM = "quad"
+DEFAULT_RELAXATION = 1.0  # NLGS relaxation factor
 DEFAULT_ISOTROPIC_MAX_DURATION = 20.0  # s
 DEFAULT_KINETIC_ENERGY = 1e-6  # kinetic energy / (confining_stress x box area)
 DEFAULT_STRESS_ERROR = 0.01  # relative gap of each wall stress to confining_stress
@@ -171,7 +174,16 @@ SAMPLE_KEYS = (
     "angle",
 )
 SIZE_CLASS_KEYS = ("diameter", "fraction")
-SOLVER_KEYS = ("dt", "tolerance", "max_iterations", "theta", "norm", "alert", "verlet_skin")
+SOLVER_KEYS = (
+    "dt",
+    "tolerance",
+    "max_iterations",
+    "theta",
+    "norm",
+    "alert",
+    "verlet_skin",
+    "relaxation",
+)
 STAGE_KEYS = {
     "free": ("name", "kind", "duration", "every"),
     "isotropic": (
@@ -262,6 +274,7 @@ class SolverSpec:
     norm: str = DEFAULT_NORM  # "quad" | "max"
     alert: float | None = None  # m; None: the engine picks
     verlet_skin: float | None = None  # m; None: the engine picks
+    relaxation: float = DEFAULT_RELAXATION  # NLGS relaxation omega in (0, 2)
 
 
 @dataclass(frozen=True)
@@ -745,6 +758,9 @@ def _parse_solver(top: _Section) -> SolverSpec:
         norm=s.get("norm", _choice(NORMS), DEFAULT_NORM),
         alert=s.get("alert", _POSITIVE, None),
         verlet_skin=s.get("verlet_skin", _NON_NEGATIVE, None),
+        relaxation=s.get(
+            "relaxation", _number(0.0, 2.0, lo_open=True, hi_open=True), DEFAULT_RELAXATION
+        ),  # fmt: skip
     )
 
 

@@ -67,6 +67,7 @@ class Model:
     norm: int  # NORM_QUAD or NORM_MAX
     alert: float  # m: contact points with a predicted gap below it enter the solve
     skin: float  # m: Verlet skin of the candidate lists
+    relaxation: float = 1.0  # NLGS relaxation factor omega in (0, 2)
 
     @property
     def has_polygons(self) -> bool:
@@ -142,6 +143,7 @@ def make_model(
     norm: str = "quad",
     alert: float | None = None,
     skin: float | None = None,
+    relaxation: float = 1.0,
 ) -> Model:
     """Build a Model from per-body shape codes, side counts and circumscribed diameters.
 
@@ -205,6 +207,7 @@ def make_model(
         norm=NORM_NAMES.index(norm),
         alert=float(alert) if alert is not None else 0.1 * rmin,
         skin=float(skin) if skin is not None else 0.5 * rmin,
+        relaxation=float(relaxation),
     )
 
 

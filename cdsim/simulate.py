@@ -263,7 +263,7 @@ def solve(model: Model, data: Data) -> None:
     it, res, ok = solver.nlgs(
         nc, work.n_g, *args_c[1:], work.wnn, work.wtt, work.wnt, work.bias, work.mu, work.rn,
         work.rt, *args_v, *args_w, model.tolerance, model.max_iterations, model.norm,
-        model.has_polygons, model.mu_grain > 0.0, model.mu_wall > 0.0,
+        model.has_polygons, model.mu_grain > 0.0, model.mu_wall > 0.0, model.relaxation,
     )  # fmt: skip
     data.iterations = int(it)
     data.residual = float(res)

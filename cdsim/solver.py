@@ -278,9 +278,14 @@ def nlgs(
     n_c, n_g, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
     c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
     wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
-    tol, max_iter, norm, coupled, grain_friction, wall_friction,
+    tol, max_iter, norm, coupled, grain_friction, wall_friction, relax,
 ):  # fmt: skip
     """Gauss-Seidel sweeps until convergence; velocities are updated after every local solve.
+
+    relax: relaxation factor omega in (0, 2) (LMGC90's RELAX): each local
+    solution r* becomes r0 + omega (r* - r0), projected back on the cone
+    (r_n >= 0, |r_t| <= mu r_n); omega = 1 is plain NLGS. The fixed point, a
+    solution of every local problem, is the same for any omega.
 
     grain_friction / wall_friction: False when every grain-grain / grain-wall
     point is frictionless; their loop then does the normal part only (r_t = 0,
@@ -333,6 +338,10 @@ def nlgs(
                 rn1 = max(0.0, -bn / wnn)
                 lim = c_mu[k] * rn1
                 rt1 = min(max(-bt / wtt, -lim), lim)
+            if relax != 1.0:
+                rn1 = max(0.0, rn0 + relax * (rn1 - rn0))
+                lim = c_mu[k] * rn1
+                rt1 = min(max(rt0 + relax * (rt1 - rt0), -lim), lim)
             drn = rn1 - rn0
             drt = rt1 - rt0
             rn[k] = rn1
@@ -368,7 +377,7 @@ def nlgs(
             un = (vx[j] - vx[i]) * nx + (vy[j] - vy[i]) * ny + om[j] * cnj - om[i] * cni
             wnn = c_wnn[k]
             rn0 = rn[k]
-            rn1 = max(0.0, (wnn * rn0 - un - c_bias[k]) / wnn)
+            rn1 = max(0.0, rn0 + relax * ((wnn * rn0 - un - c_bias[k]) / wnn - rn0))
             drn = rn1 - rn0
             rn[k] = rn1
             mi = inv_mass[i]
@@ -410,6 +419,10 @@ def nlgs(
                 rn1 = max(0.0, -bn / wnn)
                 lim = c_mu[k] * rn1
                 rt1 = min(max(-bt / wtt, -lim), lim)
+            if relax != 1.0:
+                rn1 = max(0.0, rn0 + relax * (rn1 - rn0))
+                lim = c_mu[k] * rn1
+                rt1 = min(max(rt0 + relax * (rt1 - rt0), -lim), lim)
             drn = rn1 - rn0
             drt = rt1 - rt0
             rn[k] = rn1
@@ -443,7 +456,7 @@ def nlgs(
             un = (wall_vx[w] - vx[i]) * nx + (wall_vy[w] - vy[i]) * ny - om[i] * cni
             wnn = c_wnn[k]
             rn0 = rn[k]
-            rn1 = max(0.0, (wnn * rn0 - un - c_bias[k]) / wnn)
+            rn1 = max(0.0, rn0 + relax * ((wnn * rn0 - un - c_bias[k]) / wnn - rn0))
             drn = rn1 - rn0
             rn[k] = rn1
             mi = inv_mass[i]

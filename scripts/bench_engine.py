@@ -44,7 +44,7 @@ LMGC90 = {  # ms per step, mean NLGS iterations (1000 grains, measured on this m
 }
 
 
-def build(shape: str, n: int, dt: float, tol: float, seed: int):
+def build(shape: str, n: int, dt: float, tol: float, seed: int, relaxation: float = 1.0):
     s = generate_sample(
         shape=shape, sides=5, count=n, diameters=[0.025, 0.0375, 0.05],
         fractions=[0.5, 0.34, 0.16], aspect_ratio=2.0, packing_fraction=None, seed=seed,
@@ -52,7 +52,7 @@ def build(shape: str, n: int, dt: float, tol: float, seed: int):
     model = make_model(
         shape=s.shape, sides=s.sides, diameter=s.diameter, density=2600.0,
         wall_name=BOX_WALLS, wall_normal=BOX_NORMALS, mu_grain=0.4, mu_wall=0.0, dt=dt,
-        tolerance=tol, max_iterations=10000,
+        tolerance=tol, max_iterations=10000, relaxation=relaxation,
     )  # fmt: skip
     data = make_data(model, x=s.x, y=s.y, angle=s.angle,
                      wall_point=[[0, 0], [s.width, 0], [0, 0], [0, s.height]])  # fmt: skip
@@ -91,9 +91,10 @@ def main() -> None:
     ap.add_argument("--compaction", type=float, default=0.6, help="simulated seconds")
     ap.add_argument("--biaxial", type=int, default=300, help="steps")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--relaxation", type=float, default=1.0, help="NLGS relaxation omega")
     ap.add_argument("--out", default="bench-results/engine.csv")
     a = ap.parse_args()
-    model, data, wall_mass = build(a.shape, a.n, a.dt, a.tol, a.seed)
+    model, data, wall_mass = build(a.shape, a.n, a.dt, a.tol, a.seed, a.relaxation)
     # compile outside the timings
     m_iso = stage_model(model, "isotropic", wall_mass, 1)
     start_stage(m_iso, data, "isotropic", StageState(), 0.0)
@@ -111,7 +112,8 @@ def main() -> None:
     with open(a.out, "a", newline="") as f:
         w = csv.writer(f)
         if new:
-            w.writerow(["shape", "n", "dt", "tol", "phase", "steps", "ms_per_step_mean",
+            w.writerow(["shape", "n", "dt", "tol", "relaxation", "phase", "steps",
+                        "ms_per_step_mean",
                         "ms_per_step_median", "iterations_mean", "contacts_mean",
                         "updates_per_s", "ns_per_update", "lmgc90_ms", "speedup",
                         "host"])  # fmt: skip
@@ -119,13 +121,13 @@ def main() -> None:
             ref = LMGC90.get((a.shape, ph)) if a.n == 1000 else None
             speed = ref[0] / r["ms_per_step_mean"] if ref else float("nan")
             print(
-                f"{a.shape:7s} n={a.n:6d} {ph:9s} steps={steps:5d} "
+                f"{a.shape:7s} n={a.n:6d} w={a.relaxation:.2f} {ph:9s} steps={steps:5d} "
                 f"{r['ms_per_step_mean']:8.2f} ms/step (median {r['ms_per_step_median']:.2f}) "
                 f"it={r['iterations_mean']:7.1f} contacts={r['contacts_mean']:8.1f} "
                 f"{r['updates_per_s']:.3e} updates/s ({r['ns_per_update']:.1f} ns)"
                 + (f"  LMGC90 {ref[0]:.0f} ms, {ref[1]} it -> x{speed:.2f}" if ref else "")
             )
-            w.writerow([a.shape, a.n, a.dt, a.tol, ph, steps, r["ms_per_step_mean"],
+            w.writerow([a.shape, a.n, a.dt, a.tol, a.relaxation, ph, steps, r["ms_per_step_mean"],
                         r["ms_per_step_median"], r["iterations_mean"], r["contacts_mean"],
                         r["updates_per_s"], r["ns_per_update"], ref[0] if ref else "",
                         speed, platform.node()])  # fmt: skip

@@ -7,12 +7,12 @@ import numpy as np
 from cdsim.model import WALL_FORCE, make_data, make_model
 
 
-def disk_column(n=10, d=0.025, mu=0.4, dt=1e-3, tol=1e-6):
+def disk_column(n=10, d=0.025, mu=0.4, dt=1e-3, tol=1e-6, relaxation=1.0):
     """n equal disks stacked on a floor at y = 0 under gravity."""
     model = make_model(
         shape=np.zeros(n), sides=np.zeros(n), diameter=np.full(n, d), density=2600.0,
         wall_name=("floor",), wall_normal=[[0.0, 1.0]], gravity=(0.0, -9.81), dt=dt,
-        mu_grain=mu, mu_wall=mu, tolerance=tol,
+        mu_grain=mu, mu_wall=mu, tolerance=tol, relaxation=relaxation,
     )  # fmt: skip
     data = make_data(model, x=np.zeros(n), y=d / 2 + d * np.arange(n), wall_point=[[0.0, 0.0]])
     return model, data

@@ -18,9 +18,10 @@ def run(model, data, n):
         step(model, data)
 
 
-def test_static_column_forces_equal_weight_above():
+@pytest.mark.parametrize("relaxation", [1.0, 1.3, 0.7])
+def test_static_column_forces_equal_weight_above(relaxation):
     n, d = 10, 0.025
-    model, data = disk_column(n=n, d=d, tol=1e-7)
+    model, data = disk_column(n=n, d=d, tol=1e-7, relaxation=relaxation)
     run(model, data, 300)
     fn, _ = contact_forces(model, data)
     c = data.contacts
