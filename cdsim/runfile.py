@@ -2,8 +2,9 @@
 
 A run file holds one *record* per recorded step: a row of the steps table,
 the contact, body and wall tables of that step, and the state needed to
-resume exactly. It is readable with plain h5py / h5ls / h5dump; cdsim is only
-a convenience.
+resume exactly. A finished (or resumed) run file is an ordinary HDF5 file,
+readable with plain h5py / h5ls / h5dump (HDF5 >= 1.10); cdsim is only a
+convenience.
 
 File layout (schema version 1) - this is the contract
 -------------------------------------------------------
@@ -15,6 +16,7 @@ Root attributes::
     cdsim_version   str
     config_hash     str                    (resume refuses another hash)
     created         ISO 8601 UTC time of creation
+    generation      random id of this physical file (ties it to its journal)
     name            str                    (meta["name"], if given)
     meta            JSON text of the meta dict (cdsim version, units, stage names, ...)
     units           JSON text of meta["units"] (if given)
@@ -39,8 +41,7 @@ Datasets and groups (R = number of records in the file)::
 Record k of table T is rows ``first : first + count`` of every ``/T/<col>``,
 with ``first, count = /index/T[k]``; ``count == -1`` means the table (or state
 key) was not given for that record. The number of complete records is the
-number of leading entries with ``committed[k] == k``; anything after them is
-the debris of an interrupted append and is ignored (and dropped by a resume).
+number of leading entries with ``committed[k] == k``.
 
 - String columns (e.g. ``kind``, ``stage``, ``name``, ``shape``) are stored as
   int16 codes; the dataset attribute ``names`` (fixed-length UTF-8 strings) is
@@ -48,69 +49,96 @@ the debris of an interrupted append and is ignored (and dropped by a resume).
   ``read_run`` returns strings.
 - A column dataset carries a ``units`` attribute when ``meta["units"]`` has an
   entry ``"<table>/<col>"`` or ``"<col>"`` for it.
-- Every record of a table starts on a chunk boundary (the rows after its last
-  one, up to the next boundary, hold the fill value: NaN, 0 or code -1 and
-  are not data). So a chunk is written exactly once, by one append, and is
-  never rewritten; reading a record reads only that record's chunks. Table
-  and state datasets are chunked (chunk rows: bodies/walls = their row count,
-  contacts >= max(4096, 2 * n_bodies), state keys >= 4096; at most 65536 rows
-  and 1 MiB per chunk) and compressed (gzip level 1 + shuffle, readable by
-  any HDF5 tool). Per-record datasets (steps, index, committed) are small,
-  chunked (1024 rows) and not compressed, so their last chunk is rewritten in
-  place.
-- The state of *every* record is kept (the resume uses the last complete one;
-  older states are useful to restart from an earlier point).
+- Every record of a table starts on a chunk boundary (rows after its last one
+  up to the next boundary hold the fill value - NaN, 0 or code -1 - and are
+  not data). So each chunk is written once, by one append, and never again
+  (as a whole, through HDF5's direct chunk write, compressed by cdsim exactly
+  as the declared shuffle + deflate filters do); reading a record reads only
+  that record's chunks. Table and state datasets are chunked (chunk rows:
+  bodies/walls = their row count, contacts >= max(4096, 2 * n_bodies), state
+  keys >= 4096; at most 65536 rows and 1 MiB per chunk) and compressed
+  (shuffle + gzip level 1, readable by any HDF5 tool). Per-record datasets
+  (steps, index, committed) are small, chunked (1024 rows) and not compressed.
+- The state of *every* record is kept (resuming uses the last one; older
+  states allow restarting from an earlier point).
 
 Crash safety
 ------------
 
-- :meth:`RunWriter.create` writes the root attributes, config and static data
-  into a temporary file beside the target, fsyncs it and renames it over the
-  target (atomic): the file exists complete with zero records or not at all.
-- Datasets are created only in such a temporary file, never in the live one:
-  at the first append (and whenever a table or state key appears for the
-  first time, or a string column's name table outgrows its capacity), the
-  complete records are copied into a fresh temporary file with the new
-  layout, which is fsynced and renamed over the original.
-- The live file is then opened in HDF5 SWMR-write mode (single writer,
-  multiple readers, ``libver="latest"``), in which the library writes its
-  metadata in an order that keeps the file consistent at every moment, and
-  nothing but dataset extents, raw data and in-place attribute values change.
-- An append writes the tables' rows, the state, the index rows and the steps
-  row, flushes the file, then extends ``/committed`` by one entry and
-  flushes again. A SIGKILL at any moment leaves the records whose commit
-  entry was written intact and readable; those are exactly the records whose
-  ``append`` had returned (and at most the one in progress).
-- A file left behind by a killed writer is marked "open for SWMR writing":
-  h5ls/h5dump refuse it until ``h5clear -s FILE``; ``read_run`` opens it
-  read-only in SWMR mode. :meth:`RunWriter.resume` copies its complete
-  records into a fresh temporary file (raw chunk copy, no recompression),
-  fsyncs it and renames it over the original, then continues appending.
-- Durability is against the process being killed (the data are in the
-  operating system once ``append`` returns); against a power loss pass
-  ``fsync=True`` to :meth:`RunWriter.create` / :meth:`RunWriter.resume`.
+While a run is being written, ``<run>.h5.journal`` sits beside the run file.
+It is the commit log: a header (JSON: the layout) and then one entry per
+complete record (JSON: the steps row, the index rows, and the file address,
+size and filter mask of every chunk the record wrote), each framed with its
+length and a CRC32. An append:
+
+1. writes the record's table and state rows (new chunks), index and steps
+   rows into the HDF5 file and flushes it;
+2. appends the record's journal entry with a single write: **this is the
+   commit point**;
+3. extends ``/committed`` and flushes again (for plain-HDF5 readers).
+
+Why a journal: a SIGKILL can stop a write() between two memory pages, so
+HDF5 metadata rewritten in place (chunk-index blocks, object headers) may be
+left torn, with a bad checksum, hiding records committed long before (this
+was observed in testing; SWMR readers then retry for minutes). Chunk data,
+in contrast, is written once to fresh space and never moved or freed. So a
+killed file is read - and resumed - from the journal and the raw chunk
+bytes only: entries after the first torn or missing one are ignored. The
+objects read through HDF5 from a killed file (root attributes, /config,
+/static) are written once when the file is built and never modified. A
+chunk's address is where the direct write ended the file (checked by reading
+the bytes back; else HDF5's own, linear-time, lookup), so an append costs the
+same at any record count.
+
+- The file is written in HDF5 SWMR mode (``libver`` v1.10), so a live run can
+  be read with ``h5py.File(path, "r", swmr=True)``; a killed one needs
+  ``h5clear -s`` before plain HDF5 tools accept it, and may be torn as said
+  above (``read_run`` needs nothing; a resume turns it into a clean file).
+  Datasets are created only in a temporary file, never in the live one: at
+  the first append (and when a table or state key first appears, or a string
+  column's name table outgrows its attribute), the complete records are
+  copied (raw chunks, no recompression) into a fresh file beside the run
+  file, which is fsynced and renamed over it (atomic), and a new journal is
+  written for it.
+- :meth:`RunWriter.resume` rebuilds a killed run file the same way, keeping
+  exactly the journal's complete records; a cleanly closed file is reused.
+  A writer holds an exclusive lock (``flock`` of the hidden ``.<run>.h5.lock``
+  beside the file, released by the kernel if it dies); a second writer is
+  refused.
+- :meth:`RunWriter.close` closes the HDF5 file cleanly, then deletes the
+  journal (a clean file is authoritative; a stale journal beside it is
+  ignored).
+- Durability is against the process being killed (data are in the operating
+  system once ``append`` returns); against a power loss pass ``fsync=True``.
 """
 
 from __future__ import annotations
 
 import datetime
+import fcntl
 import json
 import math
 import os
+import struct
+import uuid
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import h5py
 import numpy as np
-import pandas as pd
 import yaml
 
 from . import __version__
 
+if TYPE_CHECKING:  # pandas is imported by the reader only: writers start faster
+    import pandas as pd
+
 SCHEMA_VERSION = 1
 FORMAT = "cdsim-run"
 TABLES = ("contacts", "bodies", "walls")
+LIBVER = ("v110", "v110")  # SWMR needs >= 1.10; capped so that HDF5 1.10 tools read the files
 
 MAX_CHUNK_ROWS = 65536
 MAX_CHUNK_BYTES = 1 << 20
@@ -123,6 +151,12 @@ NAMES_CAPACITY = 64  # initial slots of a string column's name table
 NAMES_ITEMSIZE = 32  # initial bytes per name
 CHUNK_CACHE_BYTES = MAX_CHUNK_BYTES + (1 << 20)
 COMPRESSION = {"compression": "gzip", "compression_opts": 1, "shuffle": True}
+FILTER_SHUFFLE, FILTER_DEFLATE = 2, 1  # HDF5 filter ids, in pipeline order
+
+JOURNAL_SUFFIX = ".journal"
+JOURNAL_MAGIC = "cdsim-journal"
+JOURNAL_VERSION = 1
+_FRAME = struct.Struct("<cII")  # b"J", payload length, CRC32 of the payload
 
 LAYOUT_TEXT = (
     "cdsim run file. Record k of table T (contacts, bodies, walls, state/<key>): "
@@ -152,7 +186,6 @@ class _Column:
     capacity: int = 0  # slots in the 'names' attribute
     itemsize: int = 0  # bytes per name in the 'names' attribute
     units: str | None = None
-    dirty: bool = False  # names grew since the attribute was last written
 
     def code_of(self) -> dict[str, int]:
         return {s: i for i, s in enumerate(self.names)}
@@ -160,6 +193,30 @@ class _Column:
     @property
     def row_bytes(self) -> int:
         return int(self.dtype.itemsize * math.prod(self.trailing))
+
+    def to_json(self) -> dict:
+        return {
+            "dtype": self.dtype.str,
+            "trailing": list(self.trailing),
+            "is_str": self.is_str,
+            "names": list(self.names),
+            "capacity": self.capacity,
+            "itemsize": self.itemsize,
+            "units": self.units,
+        }
+
+    @classmethod
+    def from_json(cls, name: str, d: dict) -> _Column:
+        return cls(
+            name,
+            np.dtype(d["dtype"]),
+            tuple(d["trailing"]),
+            bool(d["is_str"]),
+            list(d["names"]),
+            int(d["capacity"]),
+            int(d["itemsize"]),
+            d.get("units"),
+        )
 
 
 @dataclass
@@ -184,6 +241,17 @@ class _Segment:
 
     def padded(self, n: int) -> int:
         return -(-n // self.chunk_rows) * self.chunk_rows if n > 0 else 0
+
+    def to_json(self) -> dict:
+        return {
+            "chunk_rows": self.chunk_rows,
+            "columns": {n: c.to_json() for n, c in self.columns.items()},
+        }
+
+    @classmethod
+    def from_json(cls, key: str, d: dict) -> _Segment:
+        cols = {n: _Column.from_json(n, c) for n, c in d["columns"].items()}
+        return cls(key, cols, int(d["chunk_rows"]))
 
 
 # --------------------------------------------------------------------------- helpers
@@ -222,33 +290,30 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
+def _journal_path(path: Path) -> Path:
+    return path.with_name(path.name + JOURNAL_SUFFIX)
+
+
 def _tmp_path(path: Path) -> Path:
     return path.with_name(f".{path.name}.{os.getpid()}.tmp")
 
 
 def _remove_stale_tmps(path: Path) -> None:
-    """Remove temporaries beside path left by writers that no longer run (killed mid-rename)."""
-    prefix = f".{path.name}."
+    """Remove the temporaries beside path of writers that were killed.
+
+    Called with the writer's lock held: no other writer can be using one.
+    """
+    prefixes = (f".{path.name}.", f".{path.name}{JOURNAL_SUFFIX}.")
     try:
         entries = list(path.parent.iterdir())
     except OSError:
         return
     for p in entries:
         name = p.name
-        if not (name.startswith(prefix) and name.endswith(".tmp")):
-            continue
-        pid = name[len(prefix) : -len(".tmp")]
-        if not pid.isdigit():
-            continue
-        if int(pid) != os.getpid():
-            try:
-                os.kill(int(pid), 0)
-                continue  # still running
-            except ProcessLookupError:
-                pass
-            except OSError:
-                continue
-        p.unlink(missing_ok=True)
+        if name.endswith(".tmp") and any(
+            name.startswith(pre) and name[len(pre) : -len(".tmp")].isdigit() for pre in prefixes
+        ):
+            p.unlink(missing_ok=True)
 
 
 def _is_string_array(a: np.ndarray) -> bool:
@@ -305,15 +370,152 @@ def _new_column(name: str, a: np.ndarray, units: str | None, what: str) -> _Colu
     if _is_string_array(a):
         if a.ndim != 1:
             raise ValueError(f"{what}: a string column must be 1-D, got shape {a.shape}")
-        col = _Column(name, CODE_DTYPE, (), True, units=units)
-        names = sorted(set(_as_str_list(a)))
-        col.names = names
+        names = list(dict.fromkeys(_as_str_list(a)))
+        col = _Column(name, CODE_DTYPE, (), True, names, units=units)
         col.capacity = max(NAMES_CAPACITY, 2 * len(names))
         col.itemsize = max([NAMES_ITEMSIZE] + [2 * len(s.encode()) for s in names])
         return col
     if a.dtype.kind not in "biuf":
         raise TypeError(f"{what}: unsupported dtype {a.dtype} (numeric, bool or str only)")
     return _Column(name, np.dtype(a.dtype), tuple(a.shape[1:]), False, units=units)
+
+
+def _infer_step_column(name: str, v: Any, units: str | None) -> _Column:
+    if isinstance(v, str):
+        return _new_column(name, np.asarray([v]), units, f"step[{name!r}]")
+    if isinstance(v, (bool, np.bool_)):
+        dt = np.dtype(bool)
+    elif isinstance(v, int):
+        dt = np.dtype(np.int64)
+    elif isinstance(v, float):
+        dt = np.dtype(np.float64)
+    elif isinstance(v, np.generic) and v.dtype.kind in "biuf":
+        dt = v.dtype
+    else:
+        raise TypeError(f"step[{name!r}] = {v!r}: not an int, float or str")
+    return _Column(name, np.dtype(dt), (), False, units=units)
+
+
+def _encode_chunk(block: np.ndarray) -> bytes:
+    """One whole chunk through HDF5's shuffle then deflate filters (as the file declares)."""
+    raw = np.ascontiguousarray(block).tobytes()
+    size = block.dtype.itemsize
+    if size > 1:
+        raw = np.frombuffer(raw, dtype=np.uint8).reshape(-1, size).T.tobytes()
+    return zlib.compress(raw, COMPRESSION["compression_opts"])
+
+
+def _written_at(fd: int, size_before: int, raw: bytes) -> int:
+    """File address of a chunk just written by H5Dwrite_chunk, or -1 if not found.
+
+    HDF5 writes a direct chunk at once; when it goes to fresh space at the end of
+    the file, that write is what extends the file, so the chunk ends at the new
+    end of file. The bytes are checked: an address found here always holds
+    exactly this chunk (HDF5's own lookup, H5Dget_chunk_info_by_coord, scans the
+    chunk index linearly and would make appends slower as the file grows).
+    """
+    size = os.fstat(fd).st_size
+    addr = size - len(raw)
+    if size > size_before and addr >= 0 and os.pread(fd, len(raw), addr) == raw:
+        return addr
+    return -1
+
+
+def _decode_chunk(raw: bytes, mask: int, col: _Column, chunk_rows: int) -> np.ndarray:
+    """A raw chunk as written by HDF5 (shuffle, then deflate) -> (chunk_rows, *trailing)."""
+    if not mask & 0b10:
+        raw = zlib.decompress(raw)
+    size = col.dtype.itemsize
+    if not mask & 0b01 and size > 1:
+        b = np.frombuffer(raw, dtype=np.uint8)
+        raw = b.reshape(size, b.size // size).T.tobytes()
+    return np.frombuffer(raw, dtype=col.dtype).reshape((chunk_rows, *col.trailing))
+
+
+# --------------------------------------------------------------------------- journal
+
+
+def _frame(payload: dict) -> bytes:
+    data = json.dumps(payload, separators=(",", ":")).encode("utf-8")
+    return _FRAME.pack(b"J", len(data), zlib.crc32(data)) + data
+
+
+def _read_journal(path: Path) -> tuple[dict | None, list[dict]]:
+    """(header, entries) of a journal; stops at the first torn or invalid frame."""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return None, []
+    frames: list[dict] = []
+    pos = 0
+    while pos + _FRAME.size <= len(data):
+        tag, length, crc = _FRAME.unpack_from(data, pos)
+        body = data[pos + _FRAME.size : pos + _FRAME.size + length]
+        if tag != b"J" or len(body) != length or zlib.crc32(body) != crc:
+            break
+        try:
+            frames.append(json.loads(body))
+        except ValueError:
+            break
+        pos += _FRAME.size + length
+    if not frames or frames[0].get("magic") != JOURNAL_MAGIC:
+        return None, []
+    entries = []
+    for k, e in enumerate(frames[1:]):
+        if e.get("k") != k:
+            break
+        entries.append(e)
+    return frames[0], entries
+
+
+def _journal_header(generation: str, segs: dict[str, _Segment], steps: dict[str, _Column]) -> dict:
+    return {
+        "magic": JOURNAL_MAGIC,
+        "version": JOURNAL_VERSION,
+        "generation": generation,
+        "segments": {k: s.to_json() for k, s in segs.items()},
+        "steps": {n: c.to_json() for n, c in steps.items()},
+    }
+
+
+def _chunk_map(ds: h5py.Dataset) -> dict[int, list[int]]:
+    out: dict[int, list[int]] = {}
+
+    def visit(info: Any) -> None:
+        out[int(info.chunk_offset[0])] = [int(info.byte_offset), int(info.size), info.filter_mask]
+
+    ds.id.chunk_iter(visit)
+    return out
+
+
+def _entries_from_clean(
+    f: h5py.File, segs: dict[str, _Segment], steps: dict[str, _Column], n: int
+) -> list[dict]:
+    """Journal entries describing the n records of a cleanly written file."""
+    if not n:
+        return []
+    step_vals = {name: f[f"steps/{name}"][:n].tolist() for name in steps}
+    index = {key: f[seg.index_path][:n] for key, seg in segs.items()}
+    maps = {
+        seg.column_path(c): _chunk_map(f[seg.column_path(c)])
+        for seg in segs.values()
+        for c in seg.columns
+    }
+    entries = []
+    for k in range(n):
+        rows = {key: [int(v) for v in index[key][k]] for key in segs}
+        chunks: dict[str, list] = {}
+        for key, seg in segs.items():
+            first, count = rows[key]
+            for c in seg.columns:
+                path = seg.column_path(c)
+                chunks[path] = [
+                    [r, *maps[path][r]]
+                    for r in range(first, first + seg.padded(max(count, 0)), seg.chunk_rows)
+                ]
+        step = {name: step_vals[name][k] for name in steps}
+        entries.append({"k": k, "step": step, "rows": rows, "chunks": chunks})
+    return entries
 
 
 # --------------------------------------------------------------------------- opening
@@ -335,24 +537,23 @@ def _open_read(path: Path) -> tuple[h5py.File, bool]:
         return h5py.File(path, "r"), True
     except OSError as exc:
         msg = str(exc)
-        if "truncated" in msg:
+        # A writer that did not close the file (alive, killed, or failed on a full disk)
+        # leaves it flagged "open", and its end may lie short of the space HDF5 had
+        # reserved ("truncated"): the journal then says what is complete.
+        left_open = "already open" in msg
+        if not left_open and not ("truncated" in msg and _journal_path(path).exists()):
             raise RunFileError(f"{path}: truncated or unreadable HDF5 file ({msg})") from exc
-        if "already open" not in msg:
-            raise RunFileError(f"{path}: truncated or unreadable HDF5 file ({msg})") from exc
-    # Left "open for writing": a live writer or a killed one. SWMR read-only mode
-    # ignores that flag and sees a consistent state.
+    # SWMR read-only mode ignores the "open" flag and the reserved end. Only objects that
+    # are never modified after the file was built are read this way (see _JournalSource).
     try:
         return h5py.File(path, "r", swmr=True), False
     except OSError as exc:
-        raise RunFileError(
-            f"{path}: unreadable HDF5 file, left open for writing by a writer that was not "
-            f"in SWMR mode ({exc})"
-        ) from exc
+        raise RunFileError(f"{path}: truncated or unreadable HDF5 file ({exc})") from exc
 
 
 def _open_swmr_write(path: Path) -> h5py.File:
     fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
-    fapl.set_libver_bounds(h5py.h5f.LIBVER_LATEST, h5py.h5f.LIBVER_LATEST)
+    fapl.set_libver_bounds(h5py.h5f.LIBVER_V110, h5py.h5f.LIBVER_V110)
     fapl.set_cache(0, 4099, CHUNK_CACHE_BYTES, 1.0)
     fapl.set_fclose_degree(h5py.h5f.CLOSE_STRONG)
     flags = h5py.h5f.ACC_RDWR | h5py.h5f.ACC_SWMR_WRITE
@@ -367,9 +568,7 @@ def _open_swmr_write(path: Path) -> h5py.File:
 
 
 def _check_root(path: Path, f: h5py.File) -> None:
-    fmt = f.attrs.get("format")
-    if isinstance(fmt, bytes):
-        fmt = fmt.decode()
+    fmt = _attr_value(f.attrs.get("format"))
     if fmt != FORMAT or "schema_version" not in f.attrs:
         raise RunFileError(
             f"{path}: an HDF5 file but not a cdsim run file (no format='{FORMAT}' attribute)"
@@ -442,13 +641,9 @@ def _segments_from_file(f: h5py.File) -> dict[str, _Segment]:
         keys += [f"state/{k}" for k in f["index/state"]]
     for key in keys:
         group = "state" if key.startswith("state/") else key
-        if key.startswith("state/"):
-            names = [key.split("/", 1)[1]]
-        else:
-            names = list(f[group])
+        names = [key.split("/", 1)[1]] if key.startswith("state/") else list(f[group])
         cols = {n: _column_from_ds(n, f[f"{group}/{n}"]) for n in names}
-        first = f[f"{group}/{names[0]}"]
-        segs[key] = _Segment(key, cols, int(first.chunks[0]))
+        segs[key] = _Segment(key, cols, int(f[f"{group}/{names[0]}"].chunks[0]))
     return segs
 
 
@@ -458,48 +653,197 @@ def _steps_from_file(f: h5py.File) -> dict[str, _Column]:
     return {n: _column_from_ds(n, ds) for n, ds in f["steps"].items()}
 
 
-def _complete_count(path: Path, f: h5py.File, segs: dict[str, _Segment], steps: dict) -> int:
-    """Number of complete records (leading committed[k] == k, consistent with the rest)."""
-    if "committed" not in f:
-        return 0
-    c = f["committed"][()]
-    bad = np.nonzero(c != np.arange(c.shape[0]))[0]
-    n = int(bad[0]) if bad.size else int(c.shape[0])
-    lengths = [f[f"steps/{s}"].shape[0] for s in steps]
-    lengths += [f[seg.index_path].shape[0] for seg in segs.values()]
-    if lengths and min(lengths) < n:
-        raise RunFileError(f"{path}: inconsistent run file (committed records without data)")
-    return n
-
-
-def _index_rows(f: h5py.File, seg: _Segment, n: int) -> np.ndarray:
-    return f[seg.index_path][:n] if n else np.zeros((0, 2), dtype=np.int64)
-
-
 def _next_row(seg: _Segment, index: np.ndarray) -> int:
-    if index.shape[0] == 0:
+    if len(index) == 0:
         return 0
     first, count = (int(v) for v in index[-1])
     return first + seg.padded(max(count, 0))
 
 
+# --------------------------------------------------------------------------- sources
+
+
+class _Source:
+    """Complete records of an existing run file, as needed to read or rebuild it."""
+
+    path: Path
+    f: h5py.File  # root attributes, /config, /static are read from it
+    segs: dict[str, _Segment]
+    steps: dict[str, _Column]
+    n: int
+    step_values: dict[str, np.ndarray]  # stored values (codes for strings), length n
+    index: dict[str, np.ndarray]  # segment key -> (n, 2) [first, count]
+
+    def rows(self, seg: _Segment, name: str, first: int, count: int) -> np.ndarray:
+        raise NotImplementedError
+
+    def raw_chunks(self, seg: _Segment, name: str, end: int):  # -> iterator of (row, mask, bytes)
+        raise NotImplementedError
+
+    def close(self) -> None:
+        self.f.close()
+
+
+class _H5Source(_Source):
+    """A cleanly closed file (or, without a journal, whatever SWMR reading shows)."""
+
+    def __init__(self, path: Path, f: h5py.File) -> None:
+        self.path, self.f = path, f
+        self._ds: dict[str, h5py.Dataset] = {}
+        self.segs = _segments_from_file(f)
+        self.steps = _steps_from_file(f)
+        n = 0
+        if "committed" in f:
+            c = f["committed"][()]
+            bad = np.nonzero(c != np.arange(c.shape[0]))[0]
+            n = int(bad[0]) if bad.size else int(c.shape[0])
+        lengths = [f[f"steps/{s}"].shape[0] for s in self.steps]
+        lengths += [f[seg.index_path].shape[0] for seg in self.segs.values()]
+        if lengths and min(lengths) < n:
+            raise RunFileError(f"{path}: inconsistent run file (committed records without data)")
+        self.n = n
+        self.step_values = {s: f[f"steps/{s}"][:n] for s in self.steps}
+        self.index = {
+            k: f[s.index_path][:n] if n else np.zeros((0, 2), np.int64)
+            for k, s in self.segs.items()
+        }
+        for key, seg in self.segs.items():
+            seg.next_row = _next_row(seg, self.index[key])
+            for name in seg.columns:
+                if f[seg.column_path(name)].shape[0] < seg.next_row:
+                    raise RunFileError(f"{path}: truncated run file ({key}/{name} is short)")
+
+    def exact(self) -> bool:
+        """True if the file holds nothing beyond its complete records."""
+        f = self.f
+        ok = all(f[f"steps/{s}"].shape[0] == self.n for s in self.steps)
+        ok = ok and ("committed" not in f or f["committed"].shape[0] == self.n)
+        for seg in self.segs.values():
+            ok = ok and f[seg.index_path].shape[0] == self.n
+            ok = ok and all(f[seg.column_path(c)].shape[0] == seg.next_row for c in seg.columns)
+        return ok
+
+    def rows(self, seg: _Segment, name: str, first: int, count: int) -> np.ndarray:
+        path = seg.column_path(name)
+        ds = self._ds.get(path)
+        if ds is None:
+            ds = self._ds[path] = self.f[path]
+        return ds[first : first + count]
+
+    def raw_chunks(self, seg: _Segment, name: str, end: int):
+        dsid = self.f[seg.column_path(name)].id
+        zeros = (0,) * len(seg.columns[name].trailing)
+        for row in range(0, end, seg.chunk_rows):
+            try:
+                mask, raw = dsid.read_direct_chunk((row, *zeros))
+            except (OSError, KeyError, ValueError):
+                continue  # never written: all fill value
+            yield row, mask, raw
+
+
+class _JournalSource(_Source):
+    """A file left open by its writer (live or killed): read through its journal."""
+
+    def __init__(self, path: Path, f: h5py.File, header: dict, entries: list[dict]) -> None:
+        self.path, self.f = path, f
+        generation = _attr_value(f.attrs.get("generation"))
+        if header.get("generation") != generation:
+            raise RunFileError(
+                f"{path}: its journal belongs to another file (generation "
+                f"{header.get('generation')} != {generation})"
+            )
+        if int(header.get("version", 0)) > JOURNAL_VERSION:
+            raise RunFileError(f"{path}: journal version {header.get('version')} is too new")
+        self.segs = {k: _Segment.from_json(k, d) for k, d in header["segments"].items()}
+        self.steps = {n: _Column.from_json(n, d) for n, d in header["steps"].items()}
+        self.n = len(entries)
+        cols = {
+            seg.column_path(c): col for seg in self.segs.values() for c, col in seg.columns.items()
+        }
+        cols.update({f"steps/{n}": c for n, c in self.steps.items()})
+        self.maps: dict[str, dict[int, list[int]]] = {p: {} for p in cols}
+        for e in entries:
+            for p, new in e.get("names", {}).items():
+                cols[p].names.extend(new)
+            for p, chunks in e["chunks"].items():
+                m = self.maps[p]
+                for row, addr, size, mask in chunks:
+                    m[row] = [addr, size, mask]
+        self.step_values = {
+            n: np.array([e["step"][n] for e in entries], dtype=c.dtype)
+            for n, c in self.steps.items()
+        }
+        self.index = {
+            k: np.array([e["rows"][k] for e in entries], dtype=np.int64).reshape(-1, 2)
+            for k in self.segs
+        }
+        for key, seg in self.segs.items():
+            seg.next_row = _next_row(seg, self.index[key])
+        self._fd = os.open(path, os.O_RDONLY)
+
+    def _chunk(self, path: str, row: int) -> tuple[int, bytes]:
+        addr, size, mask = self.maps[path][row]
+        raw = os.pread(self._fd, size, addr)
+        if len(raw) != size:
+            raise RunFileError(f"{self.path}: truncated run file (chunk of {path} at {addr})")
+        return mask, raw
+
+    def rows(self, seg: _Segment, name: str, first: int, count: int) -> np.ndarray:
+        col = seg.columns[name]
+        path = seg.column_path(name)
+        parts = []
+        for row in range(first, first + count, seg.chunk_rows):
+            mask, raw = self._chunk(path, row)
+            try:
+                parts.append(_decode_chunk(raw, mask, col, seg.chunk_rows))
+            except (zlib.error, ValueError) as exc:
+                raise RunFileError(f"{self.path}: corrupt chunk of {path} ({exc})") from exc
+        if not parts:
+            return np.zeros((0, *col.trailing), dtype=col.dtype)
+        return np.concatenate(parts)[:count]
+
+    def raw_chunks(self, seg: _Segment, name: str, end: int):
+        path = seg.column_path(name)
+        for row in sorted(r for r in self.maps[path] if r < end):
+            mask, raw = self._chunk(path, row)
+            yield row, mask, raw
+
+    def close(self) -> None:
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+        self.f.close()
+
+
+def _open_source(path: Path) -> _Source:
+    f, clean = _open_read(path)
+    try:
+        _check_root(path, f)
+        if not clean:
+            header, entries = _read_journal(_journal_path(path))
+            if header is not None:
+                return _JournalSource(path, f, header, entries)
+        return _H5Source(path, f)
+    except RunFileError:
+        f.close()
+        raise
+    except (OSError, KeyError, ValueError, TypeError) as exc:
+        f.close()
+        raise RunFileError(f"{path}: truncated or unreadable run file ({exc})") from exc
+
+
 # --------------------------------------------------------------------------- file building
 
 
-def _write_root(
-    f: h5py.File, *, config_text: str, config_hash: str, meta: dict, created: str | None = None
-) -> None:
-    meta_json = json.dumps(meta, default=_jsonable, sort_keys=True)
+def _write_root(f: h5py.File, *, config_text: str, config_hash: str, meta: dict) -> None:
     f.attrs["format"] = FORMAT
     f.attrs["schema_version"] = SCHEMA_VERSION
     f.attrs["cdsim_version"] = str(meta.get("cdsim_version", __version__))
     f.attrs["config_hash"] = str(config_hash)
-    f.attrs["created"] = created or datetime.datetime.now(datetime.timezone.utc).isoformat(
-        timespec="seconds"
-    )
+    f.attrs["created"] = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     if meta.get("name") is not None:
         f.attrs["name"] = str(meta["name"])
-    f.attrs["meta"] = meta_json
+    f.attrs["meta"] = json.dumps(meta, default=_jsonable, sort_keys=True)
     if isinstance(meta.get("units"), dict):
         f.attrs["units"] = json.dumps(meta["units"], default=_jsonable, sort_keys=True)
     f.attrs["layout"] = LAYOUT_TEXT
@@ -515,24 +859,9 @@ def _write_static(f: h5py.File, static: dict[str, Any]) -> None:
             data = np.array(_as_str_list(a), dtype=object).reshape(a.shape)
             g.create_dataset(name, data=data, dtype=h5py.string_dtype("utf-8"))
         elif a.dtype.kind in "biuf":
-            kw = COMPRESSION if a.size >= 1024 else {}
-            g.create_dataset(name, data=a, **kw)
+            g.create_dataset(name, data=a, **(COMPRESSION if a.size >= 1024 else {}))
         else:
             raise TypeError(f"static[{name!r}]: unsupported dtype {a.dtype}")
-
-
-def _create_column_ds(f: h5py.File, path: str, col: _Column, chunk_rows: int) -> h5py.Dataset:
-    ds = f.create_dataset(
-        path,
-        shape=(0, *col.trailing),
-        maxshape=(None, *col.trailing),
-        chunks=(chunk_rows, *col.trailing),
-        dtype=col.dtype,
-        fillvalue=_fill_value(col.dtype, col.is_str),
-        **COMPRESSION,
-    )
-    _set_column_attrs(ds, col)
-    return ds
 
 
 def _set_column_attrs(ds: h5py.Dataset, col: _Column) -> None:
@@ -553,110 +882,87 @@ def _create_record_ds(f: h5py.File, path: str, dtype: np.dtype, trailing=(), fil
     )
 
 
-def _copy_chunked(src: h5py.Dataset, dst: h5py.Dataset, rows: int, chunk_rows: int) -> None:
-    """Copy rows [0, rows) chunk by chunk, raw (no decompression)."""
-    dst.resize((rows, *dst.shape[1:]))
-    zeros = (0,) * (len(dst.shape) - 1)
-    for start in range(0, rows, chunk_rows):
-        offs = (start, *zeros)
-        try:
-            mask, raw = src.id.read_direct_chunk(offs)
-        except (OSError, KeyError, ValueError):
-            continue  # never written: all fill value
-        dst.id.write_direct_chunk(offs, raw, mask)
-
-
 def _build_file(
     tmp: Path,
     *,
-    root_from: h5py.File | None,
+    src: _Source | None,
     root_kw: dict | None,
     static: dict | None,
     segs: dict[str, _Segment],
     steps: dict[str, _Column],
-    n: int,
 ) -> None:
-    """Write a complete file at tmp: root, static, the layout segs/steps, n records of root_from."""
-    with h5py.File(tmp, "w", libver="latest", track_order=True) as f:
-        if root_from is not None:
-            for k, v in root_from.attrs.items():
+    """Write a complete, closed, fsynced file at tmp: root, static, the layout, src's records."""
+    n = src.n if src is not None else 0
+    with h5py.File(tmp, "w", libver=LIBVER, track_order=True) as f:
+        if src is not None:
+            for k, v in src.f.attrs.items():
                 f.attrs[k] = v
             ds = f.create_dataset(
-                "config", data=_read_config_text(root_from), dtype=h5py.string_dtype("utf-8")
+                "config", data=_read_config_text(src.f), dtype=h5py.string_dtype("utf-8")
             )
             ds.attrs["format"] = "yaml"
-            if "static" in root_from:
-                g = f.create_group("static", track_order=True)
-                for name, sds in root_from["static"].items():
-                    root_from.copy(sds, g, name=name)
+            g = f.create_group("static", track_order=True)
+            if "static" in src.f:
+                for name, sds in src.f["static"].items():
+                    src.f.copy(sds, g, name=name)
         else:
             _write_root(f, **root_kw)
             _write_static(f, static or {})
-        if segs or steps:
-            f.create_group("index", track_order=True)
-            for t in TABLES:
-                if t in segs:
-                    f.create_group(t, track_order=True)
-            if any(k.startswith("state/") for k in segs):
-                f.create_group("state", track_order=True)
-                f.create_group("index/state", track_order=True)
-            f.create_group("steps", track_order=True)
-            for name, col in steps.items():
-                ds = _create_record_ds(
-                    f, f"steps/{name}", col.dtype, (), _fill_value(col.dtype, col.is_str)
+        f.attrs["generation"] = uuid.uuid4().hex
+        if not (segs or steps):
+            return
+        f.create_group("index", track_order=True)
+        for t in TABLES:
+            if t in segs:
+                f.create_group(t, track_order=True)
+        if any(k.startswith("state/") for k in segs):
+            f.create_group("state", track_order=True)
+            f.create_group("index/state", track_order=True)
+        f.create_group("steps", track_order=True)
+        for name, col in steps.items():
+            ds = _create_record_ds(
+                f, f"steps/{name}", col.dtype, (), _fill_value(col.dtype, col.is_str)
+            )
+            _set_column_attrs(ds, col)
+            if n:
+                ds.resize((n,))
+                ds[:] = src.step_values[name]
+        for key, seg in segs.items():
+            idx = _create_record_ds(f, seg.index_path, np.dtype(np.int64), (2,), -1)
+            idx.attrs["columns"] = ["first_row", "row_count"]
+            old = src.index.get(key) if src is not None else None
+            if n:
+                idx.resize((n, 2))
+                idx[:] = old if old is not None else np.array([0, -1], dtype=np.int64)
+            seg.next_row = _next_row(seg, old) if old is not None else 0
+            old_seg = src.segs.get(key) if src is not None else None
+            for name, col in seg.columns.items():
+                ds = f.create_dataset(
+                    seg.column_path(name),
+                    shape=(seg.next_row, *col.trailing),
+                    maxshape=(None, *col.trailing),
+                    chunks=(seg.chunk_rows, *col.trailing),
+                    dtype=col.dtype,
+                    fillvalue=_fill_value(col.dtype, col.is_str),
+                    **COMPRESSION,
                 )
                 _set_column_attrs(ds, col)
-                if root_from is not None and n:
-                    ds.resize((n,))
-                    ds[:] = root_from[f"steps/{name}"][:n]
-            for seg in segs.values():
-                idx = _create_record_ds(f, seg.index_path, np.dtype(np.int64), (2,), -1)
-                idx.attrs["columns"] = ["first_row", "row_count"]
-                old_index = None
-                if root_from is not None and seg.index_path in root_from and n:
-                    old_index = root_from[seg.index_path][:n]
-                if n:
-                    idx.resize((n, 2))
-                    if old_index is not None:
-                        idx[:] = old_index
-                    else:  # a new table: absent from the earlier records
-                        idx[:] = np.array([0, -1], dtype=np.int64)
-                rows = _next_row(seg, old_index) if old_index is not None else 0
-                seg.next_row = rows
-                for name, col in seg.columns.items():
-                    path = seg.column_path(name)
-                    ds = _create_column_ds(f, path, col, seg.chunk_rows)
-                    if rows:
-                        _copy_chunked(root_from[path], ds, rows, seg.chunk_rows)
-            c = _create_record_ds(f, "committed", np.dtype(np.int64), (), -1)
-            if n:
-                c.resize((n,))
-                c[:] = np.arange(n, dtype=np.int64)
+                plist = ds.id.get_create_plist()
+                pipeline = [plist.get_filter(i)[0] for i in range(plist.get_nfilters())]
+                if pipeline != [FILTER_SHUFFLE, FILTER_DEFLATE]:  # what _encode_chunk writes
+                    raise RuntimeError(f"unexpected HDF5 filter pipeline {pipeline}")
+                if old_seg is not None and seg.next_row:
+                    zeros = (0,) * len(col.trailing)
+                    for row, mask, raw in src.raw_chunks(old_seg, name, seg.next_row):
+                        ds.id.write_direct_chunk((row, *zeros), raw, mask)
+        c = _create_record_ds(f, "committed", np.dtype(np.int64), (), -1)
+        if n:
+            c.resize((n,))
+            c[:] = np.arange(n, dtype=np.int64)
     _fsync_file(tmp)  # the rename must never expose a half-written file
 
 
-def _replace(tmp: Path, path: Path) -> None:
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
-
-
 # --------------------------------------------------------------------------- writer
-
-
-def _infer_step_column(name: str, v: Any, units: str | None) -> _Column:
-    if isinstance(v, str):
-        return _new_column(name, np.asarray([v]), units, f"step[{name!r}]")
-    if isinstance(v, (bool, np.bool_)):
-        dt = np.dtype(bool)
-    elif isinstance(v, int):
-        dt = np.dtype(np.int64)
-    elif isinstance(v, float):
-        dt = np.dtype(np.float64)
-    elif isinstance(v, np.generic) and v.dtype.kind in "biuf":
-        dt = v.dtype
-    else:
-        raise TypeError(f"step[{name!r}] = {v!r}: not an int, float or str")
-    return _Column(name, np.dtype(dt), (), False, units=units)
 
 
 class RunWriter:
@@ -668,14 +974,25 @@ class RunWriter:
 
     def __init__(self, path: Path, *, fsync: bool = False) -> None:
         self.path = Path(path)
+        self._journal = _journal_path(self.path)
         self._fsync = fsync
         self._f: h5py.File | None = None
+        self._jfd: int | None = None
         self._segs: dict[str, _Segment] = {}
         self._steps: dict[str, _Column] = {}
         self._n = 0
         self._units: dict[str, str] = {}
         self._n_bodies = 0
         self._closed = False
+        self._broken: str | None = None
+        self._ds: dict[str, h5py.Dataset] = {}
+
+    def _datasets(self, path: str) -> h5py.Dataset:
+        ds = self._ds.get(path)
+        if ds is None:
+            assert self._f is not None
+            ds = self._ds[path] = self._f[path]
+        return ds
 
     # -- construction ---------------------------------------------------------------
 
@@ -701,15 +1018,21 @@ class RunWriter:
         if path.exists() and not force:
             raise RunFileError(f"{path}: run file exists (use --force to overwrite it)")
         path.parent.mkdir(parents=True, exist_ok=True)
+        w = cls(path, fsync=fsync)
+        w._lock()  # refuse to clobber a run that is being written
         _remove_stale_tmps(path)
         tmp = _tmp_path(path)
         root_kw = {"config_text": config_text, "config_hash": config_hash, "meta": dict(meta)}
         try:
-            _build_file(tmp, root_from=None, root_kw=root_kw, static=static, segs={}, steps={}, n=0)
-            _replace(tmp, path)
+            _build_file(tmp, src=None, root_kw=root_kw, static=static, segs={}, steps={})
+            os.replace(tmp, path)
+            w._journal.unlink(missing_ok=True)  # a stale one, of the file just replaced
+            _fsync_dir(path.parent)
+        except BaseException:
+            w._unlock()
+            raise
         finally:
             tmp.unlink(missing_ok=True)
-        w = cls(path, fsync=fsync)
         w._init_meta(meta, static)
         return w
 
@@ -723,53 +1046,53 @@ class RunWriter:
         complete record is dropped; the next append writes record n.
         """
         path = Path(path)
-        f, clean = _open_read(path)
-        _remove_stale_tmps(path)
+        w = cls(path, fsync=fsync)
+        w._lock()
         try:
+            _remove_stale_tmps(path)
+            src = _open_source(path)
             try:
-                _check_root(path, f)
-                stored = _attr_value(f.attrs.get("config_hash"))
+                stored = _attr_value(src.f.attrs.get("config_hash"))
                 if stored != config_hash:
                     raise RunFileError(
                         f"{path}: config mismatch on resume: the run file was written with "
                         f"config hash {stored}, this config has {config_hash} (use --force "
                         "to start over)"
                     )
-                meta = json.loads(_attr_value(f.attrs.get("meta", "{}")))
-                static = _read_static(f)
-                segs = _segments_from_file(f)
-                steps = _steps_from_file(f)
-                n = _complete_count(path, f, segs, steps)
-                exact = clean
-                for seg in segs.values():
-                    seg.next_row = _next_row(seg, _index_rows(f, seg, n))
-                    exact = exact and f[seg.index_path].shape[0] == n
-                    exact = exact and all(
-                        f[seg.column_path(c)].shape[0] == seg.next_row for c in seg.columns
-                    )
-                exact = exact and all(f[f"steps/{s}"].shape[0] == n for s in steps)
-                exact = exact and ("committed" not in f or f["committed"].shape[0] == n)
-            except (OSError, KeyError, ValueError) as exc:
-                raise RunFileError(f"{path}: truncated or unreadable run file ({exc})") from exc
-            w = cls(path, fsync=fsync)
-            w._init_meta(meta, static)
-            w._segs, w._steps, w._n = segs, steps, n
-            if not exact:
-                # keep exactly the complete records: rebuild beside, fsync, rename over
-                tmp = _tmp_path(path)
-                try:
-                    _build_file(
-                        tmp, root_from=f, root_kw=None, static=None, segs=segs, steps=steps, n=n
-                    )
-                    f.close()
-                    _replace(tmp, path)
-                finally:
-                    tmp.unlink(missing_ok=True)
-        finally:
-            f.close()
-        if steps:
-            w._f = _open_swmr_write(path)
-        return w, n
+                meta = json.loads(_attr_value(src.f.attrs.get("meta", "{}")))
+                w._init_meta(meta, _read_static(src.f))
+                w._segs, w._steps, w._n = src.segs, src.steps, src.n
+                reuse = isinstance(src, _H5Source) and src.f.mode == "r" and src.exact()
+                reuse = reuse and not src.f.swmr_mode
+                if not reuse:
+                    tmp = _tmp_path(path)
+                    try:
+                        _build_file(
+                            tmp,
+                            src=src,
+                            root_kw=None,
+                            static=None,
+                            segs=w._segs,
+                            steps=w._steps,
+                        )
+                        src.close()
+                        os.replace(tmp, path)
+                        _fsync_dir(path.parent)
+                    finally:
+                        tmp.unlink(missing_ok=True)
+            finally:
+                src.close()
+            if w._steps:
+                w._start_session()
+            else:
+                w._journal.unlink(missing_ok=True)
+        except (OSError, KeyError, ValueError) as exc:
+            w._unlock()
+            raise RunFileError(f"{path}: truncated or unreadable run file ({exc})") from exc
+        except BaseException:
+            w._unlock()
+            raise
+        return w, w._n
 
     def _init_meta(self, meta: dict, static: dict) -> None:
         units = meta.get("units")
@@ -781,6 +1104,70 @@ class RunWriter:
 
     def _unit(self, table: str, col: str) -> str | None:
         return self._units.get(f"{table}/{col}", self._units.get(col))
+
+    # -- journal and session ----------------------------------------------------------
+
+    def _lock_path(self) -> Path:
+        return self.path.with_name(f".{self.path.name}.lock")
+
+    def _lock(self) -> None:
+        """Take the writer's exclusive lock (a hidden lock file beside the run file)."""
+        lock = self._lock_path()
+        while True:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as exc:
+                os.close(fd)
+                raise RunFileError(f"{self.path}: being written by another process") from exc
+            try:
+                same = os.stat(lock).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:  # not unlinked by a writer that was just releasing it
+                self._lock_fd: int | None = fd
+                return
+            os.close(fd)
+
+    def _unlock(self) -> None:
+        fd = getattr(self, "_lock_fd", None)
+        if fd is not None:
+            self._lock_path().unlink(missing_ok=True)  # still holding it: no race
+            os.close(fd)
+            self._lock_fd = None
+
+    def _start_session(self) -> None:
+        """The file at self.path is clean and complete: journal it, then open it for SWMR."""
+        with h5py.File(self.path, "r") as f:
+            generation = _attr_value(f.attrs["generation"])
+            entries = _entries_from_clean(f, self._segs, self._steps, self._n)
+        header = _journal_header(generation, self._segs, self._steps)
+        tmp = _tmp_path(self._journal)
+        try:
+            with open(tmp, "wb") as fh:
+                fh.write(_frame(header))
+                for e in entries:
+                    fh.write(_frame(e))
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, self._journal)
+            _fsync_dir(self.path.parent)
+        finally:
+            tmp.unlink(missing_ok=True)
+        self._jfd = os.open(self._journal, os.O_WRONLY | os.O_APPEND)
+        self._f = _open_swmr_write(self.path)
+
+    def _end_session(self) -> None:
+        self._ds.clear()
+        if self._f is not None:
+            try:
+                self._f.flush()
+            finally:
+                self._f.close()
+                self._f = None
+        if self._jfd is not None:
+            os.close(self._jfd)
+            self._jfd = None
 
     def __len__(self) -> int:
         return self._n
@@ -802,6 +1189,8 @@ class RunWriter:
         """
         if self._closed:
             raise RunFileError(f"{self.path}: the writer is closed")
+        if self._broken:
+            raise RunFileError(f"{self.path}: the writer failed earlier ({self._broken})")
         # 1. validate and encode everything; nothing is changed before it all passes
         step_vals = self._prepare_steps(step)
         pieces: dict[str, dict[str, np.ndarray]] = {}
@@ -843,10 +1232,16 @@ class RunWriter:
             for name, col in steps_spec.items()
         }
         # 2. apply: grow name tables; rebuild the file if datasets or capacities change
+        try:
+            return self._write(segs, new_segs, steps_spec, pending, encoded, step_codes)
+        except BaseException as exc:
+            self._broken = f"{type(exc).__name__}: {exc}"
+            raise
+
+    def _write(self, segs, new_segs, steps_spec, pending, encoded, step_codes) -> int:
         relayout = not self._steps or bool(new_segs)
         for col, new in pending.values():
             col.names.extend(new)
-            col.dirty = True
             if len(col.names) > col.capacity:
                 col.capacity = 2 * len(col.names)
                 relayout = True
@@ -856,50 +1251,97 @@ class RunWriter:
                 relayout = True
         self._steps = steps_spec
         if relayout:
-            self._relayout(segs)
+            self._relayout(segs)  # the new file and journal header hold the new names
         self._segs = segs
-        assert self._f is not None
+        assert self._f is not None and self._jfd is not None
         f = self._f
-        for col, _ in pending.values():
-            if col.dirty:  # grown within capacity: same shape and type, rewritten in place
-                path = self._column_path_of(col)
-                f[path].attrs.modify("names", _names_array(col))
-                col.dirty = False
-        # 3. rows of the tables and state, then index rows, then the steps row
+        journal_names: dict[str, list[str]] = {}
+        for col, new in pending.values() if not relayout else ():
+            # grown within capacity: same shape and type, rewritten in place
+            path = self._column_path_of(col)
+            f[path].attrs.modify("names", _names_array(col))
+            journal_names[path] = new
+        # rows of the tables and state, then index rows, then the steps row
         k = self._n
-        index_rows: dict[str, tuple[int, int]] = {}
+        index_rows: dict[str, list[int]] = {}
+        ds_of = self._datasets
+        fd = f.id.get_vfd_handle()
+        chunks: dict[str, list] = {}
         for key, seg in self._segs.items():
             data = encoded.get(key)
             if data is None:
-                index_rows[key] = (seg.next_row, -1)
+                index_rows[key] = [seg.next_row, -1]
                 continue
             nrows = len(next(iter(data.values())))
             start = seg.next_row
             end = start + seg.padded(nrows)
             for name, col in seg.columns.items():
-                ds = f[seg.column_path(name)]
+                path = seg.column_path(name)
+                ds = ds_of(path)
                 ds.resize((end, *col.trailing))
-                if nrows:
-                    ds[start : start + nrows] = data[name]
-            index_rows[key] = (start, nrows)
+                if nrows:  # whole chunks, compressed here exactly as HDF5's filters would
+                    zeros = (0,) * len(col.trailing)
+                    block = np.full(
+                        (end - start, *col.trailing),
+                        _fill_value(col.dtype, col.is_str),
+                        dtype=col.dtype,
+                    )
+                    block[:nrows] = data[name]
+                    lst = []
+                    for row in range(0, end - start, seg.chunk_rows):
+                        raw = _encode_chunk(block[row : row + seg.chunk_rows])
+                        before = os.fstat(fd).st_size
+                        ds.id.write_direct_chunk((start + row, *zeros), raw, 0)
+                        lst.append([start + row, _written_at(fd, before, raw), len(raw), 0])
+                    chunks[path] = lst
+            index_rows[key] = [start, nrows]
             seg.next_row = end
         for key, row in index_rows.items():
-            idx = f[self._segs[key].index_path]
+            idx = ds_of(self._segs[key].index_path)
             idx.resize((k + 1, 2))
             idx[k] = row
         for name, value in step_codes.items():
-            ds = f[f"steps/{name}"]
+            ds = ds_of(f"steps/{name}")
             ds.resize((k + 1,))
             ds[k] = value
         f.flush()
-        # 4. commit: written only once everything else is in the file
-        c = f["committed"]
+        if self._fsync:
+            os.fsync(f.id.get_vfd_handle())
+        # the journal entry: the commit point
+        for path, lst in chunks.items():
+            for item in lst:
+                if item[1] < 0:  # not found where expected: ask HDF5 (a linear search)
+                    dsid = ds_of(path).id
+                    coord = (item[0],) + (0,) * (len(dsid.shape) - 1)
+                    item[1] = int(dsid.get_chunk_info_by_coord(coord).byte_offset)
+        entry = {
+            "k": k,
+            "step": {n: v.item() for n, v in step_codes.items()},
+            "rows": index_rows,
+            "chunks": chunks,
+        }
+        if journal_names:
+            entry["names"] = journal_names
+        frame = memoryview(_frame(entry))
+        pos = os.lseek(self._jfd, 0, os.SEEK_END)
+        try:
+            done = 0
+            while done < len(frame):  # one write unless the disk is (nearly) full
+                done += os.write(self._jfd, frame[done:])
+        except OSError:
+            try:  # a partial entry fails its CRC anyway; keep the journal clean for readers
+                os.ftruncate(self._jfd, pos)
+            except OSError:
+                pass
+            raise
+        if self._fsync:
+            os.fsync(self._jfd)
+        self._n = k + 1
+        # for plain-HDF5 readers
+        c = ds_of("committed")
         c.resize((k + 1,))
         c[k] = k
         f.flush()
-        if self._fsync:
-            os.fsync(f.id.get_vfd_handle())
-        self._n = k + 1
         return k
 
     def _column_path_of(self, col: _Column) -> str:
@@ -966,18 +1408,12 @@ class RunWriter:
                 raise TypeError(f"{what}: expected strings, got dtype {a.dtype}")
             values = _as_str_list(a)
             codes = col.code_of()
-            new = pending.setdefault(id(col), (col, []))[1]
-            for v in dict.fromkeys(values):
-                if v not in codes:
-                    if v not in new:
-                        new.append(v)
-            if not new:
-                pending.pop(id(col))
-            else:
-                base = len(col.names)
-                codes.update({s: base + i for i, s in enumerate(new)})
-                if base + len(new) > np.iinfo(CODE_DTYPE).max:
+            new = [v for v in dict.fromkeys(values) if v not in codes]
+            if new:
+                if len(col.names) + len(new) > np.iinfo(CODE_DTYPE).max:
                     raise ValueError(f"{what}: too many distinct strings")
+                pending[id(col)] = (col, new)
+                codes.update({s: len(col.names) + i for i, s in enumerate(new)})
             return np.fromiter((codes[v] for v in values), dtype=CODE_DTYPE, count=len(values))
         if _is_string_array(a) and a.size:
             raise TypeError(f"{what}: strings given for a numeric column ({col.dtype})")
@@ -1005,46 +1441,34 @@ class RunWriter:
 
     def _relayout(self, segs: dict[str, _Segment]) -> None:
         """Rebuild the file with the layout ``segs`` (complete records only), reopen it."""
-        if self._f is not None:
-            self._f.close()
-            self._f = None
-        src, _ = _open_read(self.path)
+        self._end_session()  # the file is now cleanly closed
+        src = _open_source(self.path)
         tmp = _tmp_path(self.path)
         try:
-            _build_file(
-                tmp,
-                root_from=src,
-                root_kw=None,
-                static=None,
-                segs=segs,
-                steps=self._steps,
-                n=self._n,
-            )
+            _build_file(tmp, src=src, root_kw=None, static=None, segs=segs, steps=self._steps)
             src.close()
-            _replace(tmp, self.path)
+            os.replace(tmp, self.path)
+            _fsync_dir(self.path.parent)
         finally:
             src.close()
             tmp.unlink(missing_ok=True)
-        for seg in segs.values():
-            for col in seg.columns.values():
-                col.dirty = False
-        for col in self._steps.values():
-            col.dirty = False
-        self._f = _open_swmr_write(self.path)
+        self._segs = segs
+        self._start_session()
 
     # -- closing --------------------------------------------------------------------
 
     def close(self) -> None:
-        """Close the file (every appended record is already in it)."""
-        if self._f is not None:
-            try:
-                self._f.flush()
-                if self._fsync:
-                    os.fsync(self._f.id.get_vfd_handle())
-            finally:
-                self._f.close()
-                self._f = None
+        """Close the file cleanly (every appended record is already in it)."""
+        if self._closed:
+            return
         self._closed = True
+        try:
+            self._end_session()
+            if self._fsync:
+                _fsync_file(self.path)
+            self._journal.unlink(missing_ok=True)  # the closed file is complete on its own
+        finally:
+            self._unlock()
 
     def __enter__(self) -> RunWriter:
         return self
@@ -1057,90 +1481,83 @@ class RunWriter:
 
 
 class Run:
-    """A run file opened for reading: steps table, per-record tables and state."""
+    """A run file opened for reading: steps table, per-record tables and state.
+
+    A cleanly closed file is read through HDF5; a file still open by its writer
+    (live or killed) through its journal (see the module docstring).
+    """
 
     def __init__(self, path: str | os.PathLike) -> None:
         self.path = Path(path)
-        f, _ = _open_read(self.path)
-        self._f = f
+        src = _open_source(self.path)
+        self._src = src
         try:
-            _check_root(self.path, f)
+            f = src.f
             self.attrs: dict[str, Any] = {k: _attr_value(v) for k, v in f.attrs.items()}
             self.meta: dict[str, Any] = json.loads(self.attrs.get("meta", "{}"))
             self.config_text: str = _read_config_text(f)
             self.static: dict[str, np.ndarray] = _read_static(f)
-            self._segs = _segments_from_file(f)
-            self._steps_cols = _steps_from_file(f)
-            self._n = _complete_count(self.path, f, self._segs, self._steps_cols)
-            self._index = {k: _index_rows(f, s, self._n) for k, s in self._segs.items()}
-            for key, seg in self._segs.items():
-                idx = self._index[key]
-                if idx.shape[0]:
-                    end = int((idx[:, 0] + np.maximum(idx[:, 1], 0)).max())
-                    for name in seg.columns:
-                        if f[seg.column_path(name)].shape[0] < end:
-                            raise RunFileError(
-                                f"{self.path}: truncated run file ({seg.key}/{name} is short)"
-                            )
-            self.steps: pd.DataFrame = self._read_steps()
+            import pandas as pd
+
+            self.steps: pd.DataFrame = pd.DataFrame(
+                {n: self._decode(c, src.step_values[n]) for n, c in src.steps.items()}
+            )
         except RunFileError:
-            f.close()
+            src.close()
             raise
         except (OSError, KeyError, ValueError, TypeError) as exc:
-            f.close()
+            src.close()
             raise RunFileError(f"{self.path}: truncated or unreadable run file ({exc})") from exc
         self._config: dict | None = None
 
     @property
     def config(self) -> dict:
+        """The config: ``yaml.safe_load`` of :attr:`config_text`."""
         if self._config is None:
             self._config = yaml.safe_load(self.config_text) if self.config_text else {}
         return self._config
 
     def __len__(self) -> int:
-        return self._n
+        return self._src.n
 
-    def _decode(self, col: _Column, raw: np.ndarray) -> np.ndarray:
+    @staticmethod
+    def _decode(col: _Column, raw: np.ndarray) -> np.ndarray:
         if not col.is_str:
             return raw
         table = np.asarray(col.names + [""], dtype=object)  # code -1 (fill) -> ""
         return table[np.where(raw < 0, len(col.names), raw)]
 
-    def _read_steps(self) -> pd.DataFrame:
-        data = {}
-        for name, col in self._steps_cols.items():
-            data[name] = self._decode(col, self._f[f"steps/{name}"][: self._n])
-        return pd.DataFrame(data)
-
     def _record(self, k: int) -> int:
         k = int(k)
+        n = self._src.n
         if k < 0:
-            k += self._n
-        if not 0 <= k < self._n:
-            raise IndexError(f"record {k} out of range (the run file has {self._n} records)")
+            k += n
+        if not 0 <= k < n:
+            raise IndexError(f"record {k} out of range (the run file has {n} records)")
         return k
 
     def _read_segment(self, key: str, k: int) -> dict[str, np.ndarray] | None:
-        seg = self._segs.get(key)
+        seg = self._src.segs.get(key)
         if seg is None:
             return None
-        first, count = (int(v) for v in self._index[key][k])
+        first, count = (int(v) for v in self._src.index[key][k])
         if count < 0:
             return None
         out = {}
         try:
             for name, col in seg.columns.items():
-                raw = self._f[seg.column_path(name)][first : first + count]
-                out[name] = self._decode(col, raw)
+                out[name] = self._decode(col, self._src.rows(seg, name, first, count))
         except OSError as exc:
             raise RunFileError(f"{self.path}: unreadable record {k} of {key} ({exc})") from exc
         return out
 
     def _table(self, t: str, k: int) -> pd.DataFrame:
+        import pandas as pd
+
         k = self._record(k)
         data = self._read_segment(t, k)
         if data is None:
-            seg = self._segs.get(t)
+            seg = self._src.segs.get(t)
             cols = seg.columns if seg else {}
             data = {n: np.zeros(0, dtype=object if c.is_str else c.dtype) for n, c in cols.items()}
         return pd.DataFrame(data)
@@ -1161,7 +1578,7 @@ class Run:
         """Resume state of record k (keys not given for that record are absent)."""
         k = self._record(k)
         out: dict[str, np.ndarray] = {}
-        for key in self._segs:
+        for key in self._src.segs:
             if key.startswith("state/"):
                 data = self._read_segment(key, k)
                 if data is not None:
@@ -1171,7 +1588,8 @@ class Run:
         return out
 
     def close(self) -> None:
-        self._f.close()
+        """Release the file."""
+        self._src.close()
 
     def __enter__(self) -> Run:
         return self
@@ -1180,7 +1598,7 @@ class Run:
         self.close()
 
     def __repr__(self) -> str:
-        return f"Run({str(self.path)!r}, records={self._n})"
+        return f"Run({str(self.path)!r}, records={self._src.n})"
 
 
 def read_run(path: str | os.PathLike) -> Run:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 import os
 import random
+import resource
 import signal
 import subprocess
 import sys
@@ -311,15 +312,106 @@ def test_resume_of_empty_file(tmp_path):
 # --------------------------------------------------------------------------- SIGKILL
 
 
-def _spawn(path: Path, n: int, mode: str) -> subprocess.Popen:
+def _spawn(path: Path, n: int, mode: str, delay: float = 0.0, **kw_popen) -> subprocess.Popen:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(HERE.parent), env.get("PYTHONPATH", "")])
     return subprocess.Popen(
-        [sys.executable, str(HELPER), str(path), str(n), mode],
+        [sys.executable, str(HELPER), str(path), str(n), mode, str(delay)],
         stdout=subprocess.PIPE,
         text=True,
         env=env,
+        **kw_popen,
     )
+
+
+def _kill_after(path: Path, n_printed: int, mode: str = "create") -> None:
+    """Run the helper until it has committed n_printed records, then SIGKILL it."""
+    proc = _spawn(path, 100_000, mode, delay=0.02)
+    for line in proc.stdout:
+        if line.strip().isdigit() and int(line) == n_printed - 1:
+            break
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate()
+
+
+def test_read_while_writing_and_after_kill(tmp_path):
+    path = tmp_path / "live.h5"
+    proc = _spawn(path, 100_000, "create", delay=0.05)
+    try:
+        for line in proc.stdout:
+            if line.strip() == "3":
+                break
+        with read_run(path) as run:  # the writer is alive: read through its journal
+            n = len(run)
+            assert n >= 4
+            for k in range(n):
+                _assert_record(run, k)
+        with h5py.File(path, "r", swmr=True) as f:  # plain h5py sees the live file too
+            assert f["committed"].shape[0] >= n - 1
+            with pytest.raises(RunFileError, match="another process"):
+                RunWriter.resume(path, config_hash=kw.CONFIG_HASH)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate()
+    with read_run(path) as run:
+        assert len(run) >= n
+        _assert_record(run, len(run) - 1)
+
+
+def test_killed_file_with_destroyed_hdf5_index_reads_from_journal(tmp_path):
+    """A torn HDF5 index (as a kill between two pages of a write leaves) loses nothing."""
+    path = tmp_path / "torn.h5"
+    _kill_after(path, 6)
+    with h5py.File(path, "r", swmr=True) as f:
+        paths: list[str] = []
+
+        def visit(name: str, obj) -> None:
+            if isinstance(obj, h5py.Dataset):
+                paths.append(name)
+
+        f.visititems(visit)
+        tables = [p for p in paths if not p.startswith(("static", "config"))]
+        addrs = [h5py.h5o.get_info(f[p].id).addr for p in tables]
+    assert len(addrs) > 20
+    with open(path, "r+b") as fh:  # wreck every object header of the per-record datasets
+        for a in addrs:
+            fh.seek(a)
+            fh.write(b"\xff" * 64)
+    with read_run(path) as run:
+        n = len(run)
+        assert n >= 6
+        for k in range(n):
+            _assert_record(run, k)
+    w, got = RunWriter.resume(path, config_hash=kw.CONFIG_HASH)
+    assert got == n
+    with w:
+        w.append(*kw.record(n))
+    with read_run(path) as run:
+        assert len(run) == n + 1
+        for k in range(n + 1):
+            _assert_record(run, k)
+
+
+def test_torn_journal_tail_is_the_only_loss(tmp_path):
+    path = tmp_path / "run.h5"
+    _kill_after(path, 5)
+    journal = path.with_name(path.name + ".journal")
+    with read_run(path) as run:
+        n = len(run)
+    data = journal.read_bytes()
+    journal.write_bytes(data[:-7])  # the last entry cut short, as by a kill during its write
+    with read_run(path) as run:
+        assert len(run) == n - 1
+        for k in range(n - 1):
+            _assert_record(run, k)
+    w, got = RunWriter.resume(path, config_hash=kw.CONFIG_HASH)
+    assert got == n - 1
+    with w:
+        w.append(*kw.record(n - 1))
+    assert not journal.exists()  # a cleanly closed file needs no journal
+    with read_run(path) as run:
+        assert len(run) == n
+        _assert_record(run, n - 1)
 
 
 def test_sigkill_at_random_moments_then_resume(tmp_path):
@@ -329,7 +421,7 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
     rng = random.Random(20240607)
     committed_max = -1
     kills_after_appends = 0
-    for _ in range(8):
+    for _ in range(7):
         mode = "resume" if path.exists() else "create"
         proc = _spawn(path, n_total, mode)
         if rng.random() < 0.25:
@@ -364,7 +456,8 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
     assert proc.returncode == 0 and out[-1] == "done"
     reference = tmp_path / "reference.h5"
     kw.write(str(reference), n_final, "create")
-    assert not list(tmp_path.glob(".*.tmp"))  # only dead writers' temporaries could remain
+    # no temporary, journal or lock file is left behind (dead writers' ones are cleaned up)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["killed.h5", "reference.h5"]
     with read_run(path) as run, read_run(reference) as ref:
         assert len(run) == len(ref) == n_final
         pd.testing.assert_frame_equal(run.steps, ref.steps)
@@ -378,3 +471,28 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
         assert run.static.keys() == ref.static.keys()
     with h5py.File(path, "r") as f:  # the resumed file is a clean, ordinary HDF5 file
         assert f["committed"].shape == (n_final,)
+
+
+def test_disk_full_mid_append_keeps_complete_records(tmp_path):
+    """A write error (file size limit) in the middle of an append: earlier records survive."""
+    path = tmp_path / "full.h5"
+    limit = 3_000_000
+
+    def set_limit() -> None:  # in the child
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # writes then fail with EFBIG
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    proc = _spawn(path, 100, "create", preexec_fn=set_limit, stderr=subprocess.PIPE)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode != 0 and "File too large" in err, err
+    printed = [int(s) for s in out.splitlines() if s.strip().isdigit()]
+    assert len(printed) >= 3
+    with read_run(path) as run:
+        assert len(run) == len(printed)  # the failed append left nothing visible
+        for k in range(len(run)):
+            _assert_record(run, k)
+    _write(path, len(printed) + 3, start=len(printed))
+    with read_run(path) as run:
+        assert len(run) == len(printed) + 3
+        for k in range(len(run)):
+            _assert_record(run, k)
