@@ -24,10 +24,13 @@ overlapping, ``(x, y)`` lies midway between the two surfaces along the normal.
 Kinds and features (all feature values are < FEATURE_BASE = 64):
 
 - vertex index k is encoded as ``k``, edge index k as ``k + 32`` (EDGE).
-- KIND_VERTEX_EDGE (polygon-polygon, one point, slot 0): fa = feature on i and
-  fb = feature on j; the vertex's polygon gets the vertex, the other the edge:
-  ``(vertex, edge + 32)`` when the vertex is on i, ``(edge + 32, vertex)`` when it
-  is on j.
+- KIND_VERTEX_EDGE (polygon-polygon, one or more points per pair, each slot 0, each
+  its own contact): fa = feature on i and fb = feature on j; the vertex's polygon
+  gets the vertex, the other the edge: ``(vertex, edge + 32)`` when the vertex is on
+  i, ``(edge + 32, vertex)`` when it is on j. The edge is the vertex's *sector face*
+  in the other polygon (below), whichever polygon supplied the SAT reference face,
+  so a corner keeps its key from step to step while it stays in that face's sector;
+  the points of a pair name distinct vertices, so their keys are distinct.
 - KIND_EDGE_EDGE (polygon-polygon, two consecutive points, slots 0 and 1): with
   e_i, e_j the touching edges, slot 0 is ``(e_i + 32, e_j + 32)`` and slot 1 is
   ``(e_i, e_j)``. Slot 0 is the end of the overlap on the side of vertex e_i of
@@ -64,11 +67,44 @@ than OVERLAP_EPS times the reference face length. The incident face is clipped t
 the side lines of the reference face; each end gets its own gap along the common
 normal (the reference normal), so the two points are exact for the tilted faces.
 The pair is emitted when the smaller of the two gaps is below ``alert``.
-Otherwise vertex-edge: the deepest vertex of the incident polygon against the
-reference face; for an overlap ``gap = s`` (signed distance to the reference
-line) and the normal is the reference normal; for a positive gap the normal is
-the direction of the closest pair (the reference normal unless the closest pair
-is corner-corner), which keeps it continuous as a corner slides past a corner.
+
+Otherwise vertex-edge, one point for every vertex of either polygon within ``alert``
+of the other polygon (a vertex left without a point can sink unchecked: two
+crossing edges put a corner of each polygon inside the other, an edge tilted by
+more than PARALLEL_TOL brings both its ends within alert, a corner in a corner with
+an edge along an edge puts three vertices inside):
+
+1. The primary point, first: the deepest vertex of the incident polygon against the
+   reference face; for an overlap ``gap = s`` (the SAT depth) and the normal is the
+   reference normal; for a positive gap ``gap`` is the exact distance and the normal
+   the direction of the closest pair (the reference normal unless the closest pair
+   is corner-corner), which keeps it continuous as a corner slides past a corner.
+   Its vertex is the deepest vertex (overlap) or the closest pair's vertex; for a
+   corner-corner pair, the vertex of the label (vertex against a face adjacent to the
+   other corner) whose face normal is the closest to the pair's direction (the label
+   the neighbouring vertex-edge regions give), both corners being covered.
+2. Every other vertex w whose signed distance to the other polygon is below
+   ``alert``, measured against its sector face e, the edge maximising
+   ``(w - c).m_e`` (for a regular polygon the sector of an edge holds the edge's
+   Voronoi region and half of each end vertex's; inside, e is the face of least
+   depth): inside, ``gap = (w - c).m_e - apothem`` (minus the smallest depth) and the
+   normal is m_e; outside, ``gap`` is the distance to the closest point b of edge e
+   and the normal is m_e, or ``(w - b)/|w - b|`` when b is an end vertex (corner);
+   the point is midway between w and the boundary. Such a point is skipped when its
+   normal points against the line of centres, ``(c_w - c_e).n <= 0`` with c_w, c_e
+   the centres of the polygons of w and of e (a vertex deep inside whose nearest exit
+   is on the far side: it would hold the pair together), and
+   when it is the far end of a corner-corner pair (w's closest point is a corner whose
+   own closest point is w: one contact, given to the primary point if that corner is
+   its vertex, else to the end whose label's face normal is the closer to the pair's
+   direction). Points are not capped at two: three vertices within alert occur in
+   packings (keeping the two deepest only, the third sank in the stability matrix's
+   jammed pentagons).
+
+Gaps: the other points' gaps are their vertices' exact signed distances; the
+primary's is the pair's exact distance or, for an overlap, its SAT depth (at least
+the depth of its own vertex, deeper when the SAT face is not the vertex's closest
+face), the smallest gap of the pair.
 """
 
 from __future__ import annotations
@@ -105,23 +141,66 @@ _TRIG = _trig_table()  # a global array: a compile-time constant for numba
 
 
 @njit(cache=True)
-def _closest_on_segment(px, py, ax, ay, bx, by):
-    """Closest point of segment [a, b] to p: (squared distance, cx, cy, interior)."""
+def _closest_point(px, py, ax, ay, bx, by):
+    """Closest point of segment [a, b] to p: (squared distance, cx, cy, t in [0, 1])."""
     ex = bx - ax
     ey = by - ay
     t = ((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey)
-    interior = True
     if t <= 0.0:
         t = 0.0
-        interior = False
     elif t >= 1.0:
         t = 1.0
-        interior = False
     cx = ax + t * ex
     cy = ay + t * ey
     dx = px - cx
     dy = py - cy
-    return dx * dx + dy * dy, cx, cy, interior
+    return dx * dx + dy * dy, cx, cy, t
+
+
+@njit(cache=True)
+def _sector_face(wx, wy, p, mx, my, cx, cy, ns):
+    """Face of polygon p whose angular sector holds point w: argmax_e (w - c_p).m_e."""
+    dx = wx - cx[p]
+    dy = wy - cy[p]
+    e = 0
+    smax = -np.inf
+    for f in range(ns[p]):
+        s = dx * mx[p, f] + dy * my[p, f]
+        if s > smax:
+            smax = s
+            e = f
+    return e
+
+
+@njit(cache=True)
+def _vertex_polygon(wx, wy, p, vx, vy, mx, my, cx, cy, ap, ns, r):
+    """Signed distance of point w to polygon p (circumradius r), against its sector face e.
+
+    Returns (distance, e, nx, ny, bx, by, corner): the distance is minus the smallest
+    depth below a face when w is inside, else the distance to the closest boundary
+    point b (on edge e or at one of its ends, the sector of a regular polygon's edge
+    holding the edge's Voronoi region and half of each end vertex's); (nx, ny) is the
+    unit normal from p towards w (m_e, or (w - b)/|w - b| when b is the vertex
+    `corner`; corner = -1 otherwise).
+    """
+    e = _sector_face(wx, wy, p, mx, my, cx, cy, ns)
+    mfx = mx[p, e]
+    mfy = my[p, e]
+    s = (wx - cx[p]) * mfx + (wy - cy[p]) * mfy - ap[p]
+    if s > 0.0:
+        n = ns[p]
+        tc = (wy - vy[p, e]) * mfx - (wx - vx[p, e]) * mfy  # along edge e, from vertex e
+        c = -1
+        if tc < 0.0:
+            c = e
+        elif tc > 2.0 * r * _TRIG[n, 3]:
+            c = e + 1 if e + 1 < n else 0
+        if c >= 0:
+            ex = wx - vx[p, c]
+            ey = wy - vy[p, c]
+            d = math.sqrt(ex * ex + ey * ey)  # >= s > 0
+            return d, e, ex / d, ey / d, vx[p, c], vy[p, c], c
+    return s, e, mfx, mfy, wx - s * mfx, wy - s * mfy, -1
 
 
 @njit(cache=True)
@@ -133,16 +212,20 @@ def polygon_polygon(
     """Contact points of polygon pairs (pair_i[k], pair_j[k]), k < n_pairs.
 
     Shapes: pair_i, pair_j (>= n_pairs,) int; body_* (n_bodies,); out_* (capacity,).
-    Per pair, one vertex-edge point or two edge-edge points (see the module
-    docstring) when the gap is below ``alert``; the normal points from pair_i[k]
-    to pair_j[k]. Pairs whose circumscribed circles are ``alert`` apart or more are
-    skipped. Returns the new count or -1 on overflow. Raises ValueError for a body
-    with fewer than 3 or more than MAX_SIDES sides.
+    Per pair whose gap is below ``alert`` (see the module docstring): two edge-edge
+    points (nearly parallel faces), or vertex-edge points, the primary one first and
+    one more for every other vertex of either polygon within ``alert`` of the other
+    (usually one or two points in all, at most the sides of both polygons); the normal
+    points from pair_i[k] to pair_j[k]. Pairs whose circumscribed circles are ``alert``
+    apart or more are skipped. Returns the new count or -1 on overflow. Raises
+    ValueError for a body with fewer than 3 or more than MAX_SIDES sides.
 
     Cost: vertices and normals by rotation recurrences (2 trig calls a body), SAT
     starting from the face most facing the other centre, with faces whose upper
     bound ``(c_q - c_p).m - apothem_p - apothem_q`` cannot beat the best skipped
-    and an early exit as soon as one axis separates by ``alert`` or more.
+    and an early exit as soon as one axis separates by ``alert`` or more; the other
+    vertex-edge points test each vertex against the other's circumscribed circle
+    (``R + alert``) before its n face products.
     """
     cap = out_i.shape[0]
     vx = np.empty((2, MAX_SIDES))
@@ -324,39 +407,51 @@ def polygon_polygon(
                         out_gap[c] = gap1
                 count += 2
                 continue
-        # vertex-edge: vertex `sup` of q against face `face` of p
-        wx = vx[q, sup]
-        wy = vy[q, sup]
+        # vertex-edge. The primary point: vertex `sup` of q against face `face` of p
+        # (overlap), or the exact closest pair (separated). (wp, wq): the vertices of p
+        # and q it constrains (-1: none), (lv, lpoly, le): its label, vertex lv of polygon
+        # lpoly against edge le of the other.
         if best <= 0.0:
             gap = best
             nrx = mfx
             nry = mfy
-            px_ = wx - 0.5 * gap * mfx
-            py_ = wy - 0.5 * gap * mfy
+            px_ = vx[q, sup] - 0.5 * gap * mfx
+            py_ = vy[q, sup] - 0.5 * gap * mfy
+            wp = -1
+            wq = sup
+            lv = sup
+            lpoly = q
+            le = _sector_face(vx[q, sup], vy[q, sup], p, mx, my, cx, cy, ns)
         else:
             # exact distance: closest pair of the reference and the incident faces
-            d2, ax_, ay_, inside = _closest_on_segment(i0x, i0y, r0x, r0y, r1x, r1y)
+            d2, ax_, ay_, t = _closest_point(i0x, i0y, r0x, r0y, r1x, r1y)
             bx_ = i0x
             by_ = i0y
-            dir_ref = inside  # closest point inside the reference face: normal m_f
-            dir_inc = False  # closest point inside the incident face: normal -m_g
-            e2, ex_, ey_, ins = _closest_on_segment(i1x, i1y, r0x, r0y, r1x, r1y)
+            wq = g
+            wp = -1 if 0.0 < t < 1.0 else (face if t == 0.0 else f1)
+            e2, ex_, ey_, t = _closest_point(i1x, i1y, r0x, r0y, r1x, r1y)
             if e2 < d2:
-                d2, ax_, ay_, bx_, by_, dir_ref, dir_inc = e2, ex_, ey_, i1x, i1y, ins, False
-            e2, ex_, ey_, ins = _closest_on_segment(r0x, r0y, i0x, i0y, i1x, i1y)
+                d2, ax_, ay_, bx_, by_ = e2, ex_, ey_, i1x, i1y
+                wq = g1
+                wp = -1 if 0.0 < t < 1.0 else (face if t == 0.0 else f1)
+            e2, ex_, ey_, t = _closest_point(r0x, r0y, i0x, i0y, i1x, i1y)
             if e2 < d2:
-                d2, ax_, ay_, bx_, by_, dir_ref, dir_inc = e2, r0x, r0y, ex_, ey_, False, ins
-            e2, ex_, ey_, ins = _closest_on_segment(r1x, r1y, i0x, i0y, i1x, i1y)
+                d2, ax_, ay_, bx_, by_ = e2, r0x, r0y, ex_, ey_
+                wp = face
+                wq = -1 if 0.0 < t < 1.0 else (g if t == 0.0 else g1)
+            e2, ex_, ey_, t = _closest_point(r1x, r1y, i0x, i0y, i1x, i1y)
             if e2 < d2:
-                d2, ax_, ay_, bx_, by_, dir_ref, dir_inc = e2, r1x, r1y, ex_, ey_, False, ins
+                d2, ax_, ay_, bx_, by_ = e2, r1x, r1y, ex_, ey_
+                wp = f1
+                wq = -1 if 0.0 < t < 1.0 else (g if t == 0.0 else g1)
             gap = math.sqrt(d2)
             if gap >= alert:
-                continue
+                continue  # every vertex is at least `gap` from the other polygon
             lref = (r1x - r0x) * (r1x - r0x) + (r1y - r0y) * (r1y - r0y)
-            if dir_inc:
+            if wq < 0:  # vertex of p on the incident face
                 nrx = -mgx
                 nry = -mgy
-            elif dir_ref or gap * gap <= 1e-18 * lref:
+            elif wp < 0 or gap * gap <= 1e-18 * lref:  # vertex of q on the face, touching
                 nrx = mfx
                 nry = mfy
             else:  # corner against corner
@@ -364,24 +459,113 @@ def polygon_polygon(
                 nry = (by_ - ay_) / gap
             px_ = 0.5 * (ax_ + bx_)
             py_ = 0.5 * (ay_ + by_)
+            if wp < 0:
+                lv, lpoly, le = wq, q, face
+            elif wq < 0:
+                lv, lpoly, le = wp, p, g
+            else:
+                # corner against corner: the vertex against the face, among the faces at
+                # the two corners, whose normal is the closest to the pair's direction
+                k0 = wp - 1 if wp > 0 else npp - 1  # the faces of p at corner wp: k0, wp
+                a0 = mx[p, k0] * nrx + my[p, k0] * nry
+                a1 = mx[p, wp] * nrx + my[p, wp] * nry
+                ep = wp if a1 >= a0 else k0
+                cp_ = max(a0, a1)
+                k0 = wq - 1 if wq > 0 else nq - 1  # the faces of q at corner wq: k0, wq
+                a0 = -(mx[q, k0] * nrx + my[q, k0] * nry)
+                a1 = -(mx[q, wq] * nrx + my[q, wq] * nry)
+                eq_ = wq if a1 >= a0 else k0
+                cq_ = max(a0, a1)
+                if cp_ >= cq_:  # ties: the vertex of q
+                    lv, lpoly, le = wq, q, ep
+                else:
+                    lv, lpoly, le = wp, p, eq_
         if count + 1 > cap:
             return -1
         out_i[count] = bi
         out_j[count] = bj
         out_kind[count] = KIND_VERTEX_EDGE
         out_slot[count] = 0
-        if p == 0:
-            out_fa[count] = face + EDGE
-            out_fb[count] = sup
+        if lpoly == 0:
+            out_fa[count] = lv
+            out_fb[count] = le + EDGE
         else:
-            out_fa[count] = sup
-            out_fb[count] = face + EDGE
+            out_fa[count] = le + EDGE
+            out_fb[count] = lv
         out_x[count] = px_
         out_y[count] = py_
         out_nx[count] = sgn * nrx
         out_ny[count] = sgn * nry
         out_gap[count] = gap
         count += 1
+        # the other points: every other vertex of either polygon within alert of the other
+        # polygon, against its sector face
+        for side in range(2):
+            o = q if side == 0 else p  # owner of the vertex
+            t_ = 1 - o  # the polygon it is measured against
+            skip = wq if o == q else wp
+            pc = wp if o == q else wq  # the primary point's vertex on polygon t_
+            reach = body_radius[bod[t_]] + alert
+            # slab along the reference normal: p lies below `base`, q above `base + best`
+            lo = -np.inf if o == q else best - alert
+            hi = alert if o == q else np.inf
+            base = vx[p, face] * mfx + vy[p, face] * mfy
+            for v in range(ns[o]):
+                if v == skip:
+                    continue
+                wx = vx[o, v]
+                wy = vy[o, v]
+                h_ = wx * mfx + wy * mfy - base
+                if h_ <= lo or h_ >= hi:
+                    continue
+                ddx = wx - cx[t_]
+                ddy = wy - cy[t_]
+                if ddx * ddx + ddy * ddy >= reach * reach:
+                    continue
+                gv, ev, nvx, nvy, bvx, bvy, corner = _vertex_polygon(
+                    wx, wy, t_, vx, vy, mx, my, cx, cy, ap, ns, body_radius[bod[t_]]
+                )
+                if gv >= alert:
+                    continue
+                if (cx[o] - cx[t_]) * nvx + (cy[o] - cy[t_]) * nvy <= 0.0:
+                    continue  # against the line of centres (deep overlap): would hold the pair
+                if corner >= 0:
+                    # against a corner: when that corner's closest feature is this vertex
+                    # (one corner-corner pair, the same point seen from either side), the
+                    # pair goes to the primary point if the corner is its vertex, else to
+                    # the corner whose label fits the pair's direction better
+                    mutual = _vertex_polygon(
+                        vx[t_, corner], vy[t_, corner], o, vx, vy, mx, my, cx, cy, ap, ns,
+                        body_radius[bod[o]],
+                    )[6]  # fmt: skip
+                    if mutual == v:
+                        if corner == pc:
+                            continue
+                        k0 = v - 1 if v > 0 else ns[o] - 1
+                        c_own = mx[t_, ev] * nvx + my[t_, ev] * nvy
+                        c_oth = -min(mx[o, v] * nvx + my[o, v] * nvy,
+                                     mx[o, k0] * nvx + my[o, k0] * nvy)  # fmt: skip
+                        if c_oth > c_own:
+                            continue
+                if count + 1 > cap:
+                    return -1
+                s2 = 1.0 if o == 1 else -1.0  # face on i, vertex on j: the normal is i -> j
+                out_i[count] = bi
+                out_j[count] = bj
+                out_kind[count] = KIND_VERTEX_EDGE
+                out_slot[count] = 0
+                if o == 0:
+                    out_fa[count] = v
+                    out_fb[count] = ev + EDGE
+                else:
+                    out_fa[count] = ev + EDGE
+                    out_fb[count] = v
+                out_x[count] = 0.5 * (wx + bvx)
+                out_y[count] = 0.5 * (wy + bvy)
+                out_nx[count] = s2 * nvx
+                out_ny[count] = s2 * nvy
+                out_gap[count] = gv
+                count += 1
     return count
 
 

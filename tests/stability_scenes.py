@@ -683,16 +683,9 @@ class Case:
 R1000 = math.sqrt(1000.0)  # diameter ratio of a mass ratio 1000
 
 # Engine bugs this matrix found, reported to the lead (case name -> what fails).
-KNOWN_ENGINE_BUGS = {
-    "pentagons jammed": (
-        "engine bug (collide_polygon.polygon_polygon): one vertex-edge point per polygon "
-        "pair, the deepest vertex against the reference face; when each polygon has a "
-        "corner inside the other, or the incident edge is tilted by more than PARALLEL_TOL "
-        "so that its second vertex penetrates too, the other vertex is unconstrained (the "
-        "reference face may flip from step to step) and the penetration ratchets past the "
-        "bound, up to ~1 R"
-    ),
-}
+# "pentagons jammed" (one vertex-edge point per polygon pair) was fixed in
+# collide_polygon.polygon_polygon: every vertex within alert of the other polygon has a point.
+KNOWN_ENGINE_BUGS: dict[str, str] = {}
 
 CASES = (
     Case("settle dt=1e-2", settling, dict(n=300, steps=400, dt=1e-2),

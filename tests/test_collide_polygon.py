@@ -79,6 +79,33 @@ def sep_along(va: np.ndarray, vb: np.ndarray, n: np.ndarray) -> float:
     return float(np.min(vb @ n) - np.max(va @ n))
 
 
+def vertex_distance(p: np.ndarray, poly: np.ndarray) -> tuple[float, np.ndarray]:
+    """Signed distance of point p to the convex CCW polygon and the unit normal towards p.
+
+    Outside: the distance to the closest boundary point b (brute force over the edges),
+    normal (p - b)/|p - b|. Inside: minus the smallest depth below a face, normal that
+    face's outward normal.
+    """
+    m = _edge_normals(poly)
+    s = np.array([(p - poly[k]) @ m[k] for k in range(len(poly))])
+    if s.max() <= 0.0:
+        return float(s.max()), m[int(np.argmax(s))]
+    best = (np.inf, None)
+    for k in range(len(poly)):
+        a, b = poly[k], poly[(k + 1) % len(poly)]
+        t = np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+        c = a + t * (b - a)
+        d = float(np.linalg.norm(p - c))
+        if d < best[0]:
+            best = (d, (p - c) / d)
+    return best
+
+
+def vertex_of(p: dict, va: np.ndarray, vb: np.ndarray) -> tuple[int, int]:
+    """(polygon 0 = i or 1 = j, vertex index) of a vertex-edge point's vertex feature."""
+    return (0, int(p["fa"])) if p["fa"] < EDGE else (1, int(p["fb"]))
+
+
 # ----------------------------------------------------------------------------- helpers
 
 
@@ -214,15 +241,130 @@ def test_tiny_rotation_switches_edge_edge_to_vertex_edge():
         assert dist["kind"] == (KIND_EDGE_EDGE if factor < 1 else KIND_VERTEX_EDGE)
         assert min(p["gap"] for p in out[factor]) == pytest.approx(dist["distance"], abs=1e-12)
     assert [p["kind"] for p in out[0.99]] == [KIND_EDGE_EDGE] * 2
-    assert [p["kind"] for p in out[1.01]] == [KIND_VERTEX_EDGE]
-    # j turned counter-clockwise: the top end of its -x face is the deepest; the
-    # vertex-edge point continues the deeper edge-edge point (slot 1, top end of i's edge)
-    ee, (ve,) = out[0.99], out[1.01]
+    # j turned counter-clockwise: the top end of its -x face is the deepest. Every corner
+    # of the two faces is within alert: one vertex-edge point each, all slot 0; the
+    # primary point continues the deeper edge-edge point (slot 1, top end of i's edge)
+    ee, ve = out[0.99], out[1.01]
+    assert [(p["kind"], p["slot"]) for p in ve] == [(KIND_VERTEX_EDGE, 0)] * 4
+    assert (ve[0]["fa"], ve[0]["fb"]) == (0 + EDGE, 2)  # vertex 2 of j on edge 0 of i
+    assert {(p["fa"], p["fb"]) for p in ve} == {(0 + EDGE, 2), (0 + EDGE, 3), (0, 2 + EDGE),
+                                                (1, 2 + EDGE)}  # fmt: skip
     deep = min(ee, key=lambda p: p["gap"])
     assert deep["slot"] == 1
-    assert ve["gap"] == pytest.approx(deep["gap"], abs=h * 0.02 * PARALLEL_TOL + 1e-12)
-    assert (ve["x"], ve["y"]) == pytest.approx((deep["x"], deep["y"]), abs=3e-5)
+    for e_pt in ee:  # each end: the deepest point there continues it (rotation 0.02 tol)
+        near = [p for p in ve if math.dist((p["x"], p["y"]), (e_pt["x"], e_pt["y"])) < 1e-3]
+        v_pt = min(near, key=lambda p: p["gap"])
+        assert v_pt["gap"] == pytest.approx(e_pt["gap"], abs=r * 0.02 * PARALLEL_TOL + 1e-12)
+        assert (v_pt["x"], v_pt["y"]) == pytest.approx((e_pt["x"], e_pt["y"]), abs=3e-5)
+    assert ve[0]["gap"] == min(p["gap"] for p in ve)
     assert ee[0]["gap"] - ee[1]["gap"] == pytest.approx(2 * h * 0.99 * PARALLEL_TOL, rel=2e-3)
+
+
+def _crossing_squares(dx: float = 0.0, tilt: float = 0.2) -> list[tuple]:
+    """Unit squares with crossing edges: i axis-aligned at the origin, j turned by `tilt`
+    with its bottom-left corner (vertex 3) at (0.49 + dx, 0.47), inside i near i's
+    top-right corner (vertex 1, at (0.5, 0.5)), which is inside j: edges 0 and 1 of i
+    cross edges 3 and 2 of j."""
+    h = 0.5
+    r = h * math.sqrt(2)
+    a = face_angle(4, 0) + tilt
+    u3 = np.array([math.cos(a + 3 * math.pi / 2), math.sin(a + 3 * math.pi / 2)])
+    c = np.array([0.49 + dx, 0.47]) - r * u3
+    return [(0.0, 0.0, face_angle(4, 0), r, 4), (c[0], c[1], a, r, 4)]
+
+
+@pytest.mark.parametrize("swap", [False, True])
+def test_crossing_edges_one_point_per_corner_inside(swap):
+    bodies = _crossing_squares()
+    if swap:
+        bodies = bodies[::-1]
+    va, vb = verts(bodies, 0), verts(bodies, 1)
+    c, buf = run_pp(bodies, [(0, 1)], alert=0.05)
+    assert c == 2
+    pts = rows(buf)
+    # the two corners inside: vertex 3 of j, 0.01 inside edge 0 of i, and vertex 1 of i,
+    # 0.01 cos(0.2) + 0.03 sin(0.2) inside edge 2 of j
+    want = {(0 + EDGE, 3), (1, 2 + EDGE)}
+    if swap:
+        want = {(b, a) for a, b in want}
+    assert {(p["fa"], p["fb"]) for p in pts} == want
+    d = np.array([bodies[1][0] - bodies[0][0], bodies[1][1] - bodies[0][1]])
+    depth = {}
+    for p in pts:
+        assert (p["kind"], p["slot"]) == (KIND_VERTEX_EDGE, 0)
+        own, k = vertex_of(p, va, vb)
+        g, n = vertex_distance((va, vb)[own][k], (vb, va)[own])
+        assert g < 0.0  # each corner is inside the other polygon
+        assert p["gap"] == pytest.approx(g, abs=1e-14)
+        n_ij = np.array([p["nx"], p["ny"]])
+        assert np.linalg.norm(n_ij) == pytest.approx(1.0, abs=1e-15)
+        assert d @ n_ij > 0.0
+        assert tuple(n_ij) == pytest.approx(tuple(n if own == 1 else -n), abs=1e-14)
+        depth[k] = p["gap"]
+    assert depth[3] == pytest.approx(-0.01, abs=1e-14)
+    assert depth[1] == pytest.approx(-(0.01 * math.cos(0.2) + 0.03 * math.sin(0.2)), abs=1e-14)
+    assert pts[0]["gap"] == pytest.approx(oracle(va, vb)["distance"], abs=1e-14)  # SAT depth
+
+
+def test_crossing_edges_keys_stable_whichever_face_is_reference():
+    # j's corner (vertex 3) slides into i along -x, e_x = 0.01 - dx inside i's right edge
+    # and 0.03 below its top. The SAT face flips from j's edge 2 (depth of i's corner) to
+    # i's top edge 1 at e_x = 0.03 (1 - sin 0.2) / cos 0.2; j's corner becomes the primary
+    # point but keeps its key, labelled by its own closest face (edge 0, right). i's
+    # corner changes key only where its own closest face changes (edge 2 -> 3, at
+    # e_x = 0.03 (cos 0.2 - sin 0.2) / (cos 0.2 + sin 0.2)), never with the reference.
+    c2, s2 = math.cos(0.2), math.sin(0.2)
+    flip = 0.01 - 0.03 * (1 - s2) / c2
+    turn = 0.01 - 0.03 * (c2 - s2) / (c2 + s2)
+    assert -0.019 < flip < -0.012 < turn < -0.005
+    for dx in (0.0, -0.005, -0.012, -0.017, -0.019):
+        bodies = _crossing_squares(dx)
+        c, buf = run_pp(bodies, [(0, 1)], alert=0.05)
+        assert c == 2
+        pts = rows(buf)
+        labels = [(p["fa"], p["fb"]) for p in pts]
+        ic = (1, (2 if dx > turn else 3) + EDGE)  # i's corner
+        assert set(labels) == {(0 + EDGE, 3), ic}
+        assert labels[0] == (ic if dx > flip else (0 + EDGE, 3))  # the primary point
+        o = oracle(verts(bodies, 0), verts(bodies, 1))
+        assert pts[0]["gap"] == pytest.approx(o["distance"], abs=1e-14)
+        (jc,) = [p for p in pts if p["fb"] == 3]
+        if dx > flip:  # j's corner against its closest face, i's edge 0
+            assert (jc["gap"], jc["nx"], jc["ny"]) == pytest.approx((dx - 0.01, 1.0, 0.0))
+        else:  # the primary point: the SAT axis, i's top edge
+            assert (jc["gap"], jc["nx"], jc["ny"]) == pytest.approx((-0.03, 0.0, 1.0))
+
+
+@pytest.mark.parametrize("gap", [0.0, 0.003, -0.002])
+def test_square_on_a_tilted_square_two_points(gap):
+    # a small square (half side 0.25) resting on the top edge (edge 1) of a large one
+    # (half side 1) turned by 0.01 rad > PARALLEL_TOL: both bottom vertices of the small
+    # square are within alert of that edge, the left one 0.5 sin(0.01) above the right one
+    tilt = 0.01
+    big = (0.0, 0.0, face_angle(4, 0) + tilt, math.sqrt(2), 4)  # edge 1 on top
+    m = np.array([-math.sin(tilt), math.cos(tilt)])  # outward normal of edge 1 of big
+    assert tuple(_edge_normals(polygon_vertices_py(*big[:4], 4))[1]) == pytest.approx(tuple(m))
+    a = face_angle(4, 0)  # small square axis-aligned: vertex 0 bottom-right, 3 bottom-left
+    v0 = np.array([0.35, 0.0])
+    v0[1] = (1.0 + gap - v0[0] * m[0]) / m[1]  # (v0 . m) = apothem + gap
+    small = (v0[0] - 0.25, v0[1] + 0.25, a, 0.25 * math.sqrt(2), 4)
+    for bodies in ([big, small], [small, big]):
+        va, vb = verts(bodies, 0), verts(bodies, 1)
+        c, buf = run_pp(bodies, [(0, 1)], alert=0.05)
+        assert c == 2
+        pts = rows(buf)
+        small_on = 1 if bodies[1] is small else 0
+        assert [vertex_of(p, va, vb) for p in pts] == [(small_on, 0), (small_on, 3)]
+        sign = 1.0 if small_on == 1 else -1.0
+        for p in pts:
+            assert (p["kind"], p["slot"]) == (KIND_VERTEX_EDGE, 0)
+            assert EDGE + 1 in (p["fa"], p["fb"])  # against edge 1 of the big square
+            assert (p["nx"], p["ny"]) == pytest.approx(tuple(sign * m), abs=1e-14)
+            own, k = vertex_of(p, va, vb)
+            g, _ = vertex_distance((va, vb)[own][k], (vb, va)[own])
+            assert p["gap"] == pytest.approx(g, abs=1e-14)
+        assert pts[0]["gap"] == pytest.approx(gap, abs=1e-14)
+        assert pts[1]["gap"] == pytest.approx(gap + 0.5 * math.sin(tilt), abs=1e-14)
 
 
 def _random_pentagon_pairs(n, seed, spread=2.6):
@@ -238,6 +380,69 @@ def _random_pentagon_pairs(n, seed, spread=2.6):
     return out
 
 
+def check_vertex_points(pair: list[tuple], pts: list[dict], alert: float) -> None:
+    """The vertex-edge points of a pair against the brute-force vertex oracle.
+
+    Each point names a distinct vertex; every point after the first (the primary, whose
+    gap is the pair's SAT depth or exact distance) has the gap, normal and midpoint of
+    its vertex against the other polygon. Every vertex within alert whose normal points
+    along the line of centres has a point, or is the far end of a corner-corner pair
+    whose near end has one (both ends at the same distance).
+    """
+    va, vb = verts(pair, 0), verts(pair, 1)
+    polys = (va, vb)
+    d = np.array([pair[1][0] - pair[0][0], pair[1][1] - pair[0][1]])
+    named = [vertex_of(p, va, vb) for p in pts]
+    assert len(set(named)) == len(named), named
+    assert len({(p["fa"], p["fb"]) for p in pts}) == len(pts)
+    for p, (own, k) in zip(pts[1:], named[1:]):
+        g, n = vertex_distance(polys[own][k], polys[1 - own])
+        n = n if own == 1 else -n  # from i to j
+        assert p["gap"] == pytest.approx(g, abs=1e-12)
+        assert (p["nx"], p["ny"]) == pytest.approx(tuple(n), abs=1e-9)
+        mid = polys[own][k] - (0.5 * g) * (n if own == 1 else -n)
+        assert (p["x"], p["y"]) == pytest.approx(tuple(mid), abs=1e-12)
+    for own in (0, 1):
+        for k, v in enumerate(polys[own]):
+            g, n = vertex_distance(v, polys[1 - own])
+            towards = d @ n if own == 1 else -(d @ n)
+            if g >= alert - 1e-9 or towards <= 1e-9 or (own, k) in named:
+                continue
+            other = polys[1 - own]
+            partner = [(1 - own, c) for c in range(len(other))
+                       if abs(np.linalg.norm(v - other[c]) - g) < 1e-9]  # fmt: skip
+            assert partner and partner[0] in named, (own, k, g, named)
+
+
+def test_random_near_contact_pentagon_pairs_every_close_vertex_has_a_point():
+    # pairs placed at a signed distance in [-0.1, 0.15] R along a random direction
+    rng = np.random.default_rng(5)
+    alert = 0.15
+    n_two = n_more = 0
+    for _ in range(400):
+        bi = (0.0, 0.0, rng.uniform(-4, 4), rng.uniform(0.7, 1.3), 5)
+        ang, aj, rj = rng.uniform(0, 2 * math.pi), rng.uniform(-4, 4), rng.uniform(0.7, 1.3)
+        target = rng.uniform(-0.1, 0.15)
+        lo, hi = 0.0, bi[3] + rj + 1.0
+        for _ in range(50):  # bisection on the centre distance
+            mid = 0.5 * (lo + hi)
+            pair = [bi, (mid * math.cos(ang), mid * math.sin(ang), aj, rj, 5)]
+            if oracle(verts(pair, 0), verts(pair, 1))["distance"] < target:
+                lo = mid
+            else:
+                hi = mid
+        c, buf = run_pp(pair, [(0, 1)], alert)
+        pts = rows(buf)
+        o = oracle(verts(pair, 0), verts(pair, 1))
+        tol = 1e-12 if o["kind"] == KIND_VERTEX_EDGE else 3.0 * PARALLEL_TOL
+        assert pts and pts[0]["gap"] == pytest.approx(o["distance"], abs=tol)
+        if o["kind"] == KIND_VERTEX_EDGE:
+            check_vertex_points(pair, pts, alert)
+            n_two += len(pts) == 2
+            n_more += len(pts) > 2
+    assert n_two > 50 and n_more > 5
+
+
 def test_random_pentagon_pairs_against_oracle():
     alert = 0.25
     cases = _random_pentagon_pairs(600, seed=1)
@@ -248,7 +453,7 @@ def test_random_pentagon_pairs_against_oracle():
     got: dict[int, list[dict]] = {}
     for p in rows(buf):
         got.setdefault(p["i"] // 2, []).append(p)
-    n_pen = n_pos = n_far = 0
+    n_pen = n_pos = n_far = n_multi = 0
     for k, pair in enumerate(cases):
         va, vb = verts(pair, 0), verts(pair, 1)
         o = oracle(va, vb)
@@ -258,7 +463,7 @@ def test_random_pentagon_pairs_against_oracle():
             n_far += 1
             continue
         if o["distance"] < alert - 1e-9:
-            assert len(pts) in (1, 2), (k, o)
+            assert len(pts) >= 1, (k, o)
         if not pts:
             continue
         assert [p["kind"] for p in pts] == [o["kind"]] * len(pts)
@@ -274,6 +479,9 @@ def test_random_pentagon_pairs_against_oracle():
             assert d @ n > 0
             assert (p["i"], p["j"]) == (2 * k, 2 * k + 1)
             assert 0 <= p["fa"] < 64 and 0 <= p["fb"] < 64
+        if o["kind"] == KIND_VERTEX_EDGE:
+            n_multi += len(pts) > 1
+            check_vertex_points(pair, pts, alert)
         if o["distance"] <= 0:
             n_pen += 1
             n = np.array([pts[0]["nx"], pts[0]["ny"]])
@@ -282,6 +490,7 @@ def test_random_pentagon_pairs_against_oracle():
         else:
             n_pos += 1
     assert n_pen > 50 and n_pos > 50 and n_far > 50  # every regime is exercised
+    assert n_multi > 50
 
 
 def test_random_pairs_swapped_give_same_gap_opposite_normal():
