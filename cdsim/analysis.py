@@ -369,16 +369,19 @@ def box(walls: pd.DataFrame, bodies: pd.DataFrame | None = None) -> dict[str, fl
 
 
 def merge_contacts(contacts: pd.DataFrame) -> pd.DataFrame:
-    """One row per contact: the two rows of an edge-edge contact merged into one.
+    """One row per contact: all the points of a polygon pair merged into one.
 
-    Input: a contact table (rows = contact points). Output columns: i, j, kind,
-    x, y (mean point), nx, ny (normalised sum of the rows' normals, the common
-    normal), fn, ft (projections of the resultant F = sum (fn n + ft t) on the
-    merged n and t), lx, ly (first row's: the pair shares it), gap (min), points
-    (rows merged). Edge-edge rows are grouped by ``contact``; without that
-    column, by the unordered pair (i, j) (two convex polygons touch once).
-    Other rows pass through unchanged. Order: non edge-edge rows, then merged
-    edge-edge contacts.
+    Input: a contact table (rows = contact points). Two convex polygons touch
+    once, so every polygon-polygon row (edge-edge or vertex-edge) of a pair is
+    merged into one contact, grouped by the unordered pair (i, j): the two
+    points of an edge-edge contact, and the extra vertex-edge points the
+    narrow phase gives every vertex within the alert distance (a corner lodged
+    in a corner). The merged kind is edge-edge if any of its rows is, else
+    vertex-edge. Output columns: i, j, kind, x, y (mean point), nx, ny
+    (normalised sum of the rows' normals, the common normal), fn, ft
+    (projections of the resultant F = sum (fn n + ft t) on the merged n and t),
+    lx, ly (first row's: the pair shares it), gap (min), points (rows merged).
+    Other rows pass through unchanged. Order: other rows, then merged contacts.
     """
     n = len(contacts)
     kind = _strings(contacts["kind"].to_numpy()) if n else np.zeros(0, dtype=str)
@@ -389,18 +392,16 @@ def merge_contacts(contacts: pd.DataFrame) -> pd.DataFrame:
     for c in ("x", "y", "nx", "ny", "fn", "ft", "lx", "ly"):
         cols[c] = _col(contacts, c)
     cols["gap"] = _col(contacts, "gap", math.nan)
-    ee = kind == "edge-edge"
+    is_ee = kind == "edge-edge"
+    ee = is_ee | (kind == "vertex-edge")
     single = ~ee
     out = {c: v[single] for c, v in cols.items()}
     out["kind"] = kind[single]
     out["points"] = np.ones(int(single.sum()), np.int64)
     if ee.any():
-        if "contact" in contacts.columns:
-            key = contacts["contact"].to_numpy(dtype=np.int64)[ee]
-        else:
-            i, j = cols["i"][ee], cols["j"][ee]
-            lo, hi = np.minimum(i, j), np.maximum(i, j)
-            key = lo * (int(hi.max()) + 2) + hi
+        i, j = cols["i"][ee], cols["j"][ee]
+        lo, hi = np.minimum(i, j), np.maximum(i, j)
+        key = lo * (int(hi.max()) + 2) + hi
         _, first, inv = np.unique(key, return_index=True, return_inverse=True)
         m = first.size
         inv = inv.ravel()
@@ -430,7 +431,7 @@ def merge_contacts(contacts: pd.DataFrame) -> pd.DataFrame:
             "lx": cols["lx"][ee][first],
             "ly": cols["ly"][ee][first],
             "gap": gap,
-            "kind": np.full(m, "edge-edge"),
+            "kind": np.where(add(is_ee[ee].astype(float)) > 0, "edge-edge", "vertex-edge"),
             "points": cnt.astype(np.int64),
         }
         out = {c: np.concatenate([out[c], merged[c]]) for c in out}
