@@ -376,8 +376,11 @@ def merge_contacts(contacts: pd.DataFrame) -> pd.DataFrame:
     merged into one contact, grouped by the unordered pair (i, j): the two
     points of an edge-edge contact, and the extra vertex-edge points the
     narrow phase gives every vertex within the alert distance (a corner lodged
-    in a corner). The merged kind is edge-edge if any of its rows is, else
-    vertex-edge. Output columns: i, j, kind, x, y (mean point), nx, ny
+    in a corner). The merged kind is edge-edge (a double contact) if any of
+    its rows is, or if two or more of its points carry force (two faces
+    pressed along a length, tilted beyond the narrow phase's 1e-3 rad
+    parallel tolerance), else vertex-edge (a simple contact). Output columns:
+    i, j, kind, x, y (mean point), nx, ny
     (normalised sum of the rows' normals, the common normal), fn, ft
     (projections of the resultant F = sum (fn n + ft t) on the merged n and t),
     lx, ly (first row's: the pair shares it), gap (min), points (rows merged).
@@ -431,7 +434,11 @@ def merge_contacts(contacts: pd.DataFrame) -> pd.DataFrame:
             "lx": cols["lx"][ee][first],
             "ly": cols["ly"][ee][first],
             "gap": gap,
-            "kind": np.where(add(is_ee[ee].astype(float)) > 0, "edge-edge", "vertex-edge"),
+            "kind": np.where(
+                (add(is_ee[ee].astype(float)) > 0) | (add((fn > 0).astype(float)) >= 2),
+                "edge-edge",
+                "vertex-edge",
+            ),
             "points": cnt.astype(np.int64),
         }
         out = {c: np.concatenate([out[c], merged[c]]) for c in out}

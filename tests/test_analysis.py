@@ -587,9 +587,14 @@ def test_vertex_edge_points_of_one_pair_are_one_contact():
     m = merge_contacts(t)
     assert len(m) == 2
     pair = m[(m["i"] == 0) & (m["j"] == 1)].iloc[0]
-    assert pair["kind"] == "vertex-edge" and pair["points"] == 2
+    # two force-carrying points: a double contact, counted as edge-edge
+    assert pair["kind"] == "edge-edge" and pair["points"] == 2
     fx = np.sum(t["fn"][:2] * t["nx"][:2])
     assert pair["fn"] == pytest.approx(fx)
     res = analyze_record(t, polygon_bodies(3), box_walls(-1, 1, -1, 1))
     assert res["n_contacts"] == 2
     assert res["z"] == pytest.approx(2 * 2 / 3)
+    assert res["n_edge_edge"] == 1 and res["n_vertex_edge"] == 1
+    # the same pair with one point unloaded is a simple contact
+    t.loc[1, "fn"] = 0.0
+    assert merge_contacts(t).query("i == 0 and j == 1")["kind"].iloc[0] == "vertex-edge"
