@@ -533,8 +533,10 @@ def _open_read(path: Path) -> tuple[h5py.File, bool]:
         raise RunFileError(f"{path}: unreadable ({exc})") from exc
     if not is_h5:
         raise RunFileError(f"{path}: not an HDF5 file, so not a cdsim run file")
+    # Readers take no file lock: one held by a reader makes a writer that (re)opens the
+    # file for SWMR writing - a resume, or a relayout - fail with "unable to lock file".
     try:
-        return h5py.File(path, "r"), True
+        return h5py.File(path, "r", locking=False), True
     except OSError as exc:
         msg = str(exc)
         # A writer that did not close the file (alive, killed, or failed on a full disk)
@@ -546,7 +548,7 @@ def _open_read(path: Path) -> tuple[h5py.File, bool]:
     # SWMR read-only mode ignores the "open" flag and the reserved end. Only objects that
     # are never modified after the file was built are read this way (see _JournalSource).
     try:
-        return h5py.File(path, "r", swmr=True), False
+        return h5py.File(path, "r", swmr=True, locking=False), False
     except OSError as exc:
         raise RunFileError(f"{path}: truncated or unreadable HDF5 file ({exc})") from exc
 

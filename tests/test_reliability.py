@@ -1,0 +1,352 @@
+"""Reliability of `cdsim run`: SIGKILL at random moments, SIGINT, write errors, determinism.
+
+All on one tiny generated sample (40 disks, isotropic compaction to equilibrium
+with short checks, a short biaxial compression, a record every 5 steps) run by
+the installed `cdsim` command in subprocesses. Its uninterrupted run is the
+reference; every other run (killed and resumed, interrupted and resumed,
+stopped by a full disk and resumed, or simply run again) must give the same
+records bit for bit: steps table, contact, body and wall tables and resume
+state, floats compared by their bytes.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import re
+import resource
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cdsim import read_run
+from cdsim.config import load_config
+from cdsim.run import RunInterrupted, run_config
+from cdsim.runfile import RunFileError
+
+CDSIM = Path(sys.executable).with_name("cdsim")
+TIMEOUT = 90  # s: bound on any one subprocess (a whole tiny run takes a few seconds)
+TABLES = ("contacts", "bodies", "walls")
+
+TINY = """\
+name: tiny-reliability
+seed: 5
+density: 2600.0
+friction: {grain_grain: 0.4, grain_wall: 0.0}
+sample:
+  shape: disk
+  count: 40
+  size_classes:
+    - {diameter: 0.025, fraction: 0.6}
+    - {diameter: 0.03, fraction: 0.4}
+solver: {dt: 1.0e-3, tolerance: 1.0e-4, max_iterations: 2000}
+stages:
+  - name: compaction
+    kind: isotropic
+    confining_stress: 1.0e4
+    max_duration: 2.0
+    until: {kinetic_energy: 1.0e-5, stress_error: 0.02, checks: 2, check_every: 10}
+  - name: shear
+    kind: biaxial
+    confining_stress: 1.0e4
+    velocity: 0.01
+    until: {eq: 0.005}
+output: {every: 5}
+"""
+EVERY = 5
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _start(cfg: Path, out: Path, *extra: str, env: dict | None = None, **kw) -> subprocess.Popen:
+    return subprocess.Popen(
+        [str(CDSIM), "run", str(cfg), "-o", str(out), *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, **(env or {})},
+        **kw,
+    )
+
+
+def _finish(proc: subprocess.Popen, timeout: float = TIMEOUT) -> tuple[int, str, str]:
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        raise
+    return proc.returncode, out, err
+
+
+def _run(cfg: Path, out: Path, *extra: str, **kw) -> tuple[int, str, str]:
+    return _finish(_start(cfg, out, *extra, **kw))
+
+
+def _records(path: Path) -> int:
+    """Complete records of a run file being written (-1: none readable yet)."""
+    try:
+        with read_run(path) as run:
+            return len(run)
+    except RunFileError:
+        return -1
+
+
+def _wait_records(path: Path, n: int, proc: subprocess.Popen, timeout: float = 60) -> int:
+    """Poll read_run until the file has n records or the process has ended."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        k = _records(path)
+        if k >= n or proc.poll() is not None:
+            return k
+        time.sleep(0.05)
+    proc.kill()
+    raise AssertionError(f"{path}: {n} records not reached in {timeout} s")
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    a, b = np.asarray(a), np.asarray(b)
+    if a.dtype != b.dtype or a.shape != b.shape:
+        return False
+    if a.dtype == object:  # strings
+        return a.tolist() == b.tolist()
+    return a.tobytes() == b.tobytes()  # floats too: bit for bit, NaN included
+
+
+def _assert_frame_bits(got: pd.DataFrame, want: pd.DataFrame, what: str) -> None:
+    assert list(got.columns) == list(want.columns), what
+    for col in want.columns:
+        assert _same_bits(got[col].to_numpy(), want[col].to_numpy()), f"{what}: column {col}"
+
+
+def _assert_record_bits(run, ref, k: int) -> None:
+    for t in TABLES:
+        _assert_frame_bits(getattr(run, t)(k), getattr(ref, t)(k), f"record {k} {t}")
+    a, b = run.state(k), ref.state(k)
+    assert sorted(a) == sorted(b), f"record {k} state keys"
+    for key in b:
+        assert _same_bits(a[key], b[key]), f"record {k} state {key}"
+
+
+def _assert_prefix_of(path: Path, reference: Path) -> int:
+    """Every complete record of path reads back and equals the reference's; returns their count."""
+    with read_run(path) as run, read_run(reference) as ref:
+        n = len(run)
+        assert n <= len(ref) and len(run.steps) == n
+        if n:  # (a file with no record yet has no steps columns either)
+            _assert_frame_bits(run.steps, ref.steps.iloc[:n], "steps")
+        for k in range(n):
+            _assert_record_bits(run, ref, k)
+    return n
+
+
+def _assert_same_run(path: Path, reference: Path) -> None:
+    with read_run(path) as run, read_run(reference) as ref:
+        assert len(run) == len(ref)
+        assert run.config_text == ref.config_text
+        _assert_frame_bits(run.steps, ref.steps, "steps")
+        for k in range(len(ref)):
+            _assert_record_bits(run, ref, k)
+        assert sorted(run.static) == sorted(ref.static)
+        for key in ref.static:
+            assert _same_bits(run.static[key], ref.static[key]), f"static {key}"
+
+
+def _no_temporaries(directory: Path) -> None:
+    assert not [p.name for p in directory.iterdir() if p.name.endswith(".tmp")]
+
+
+# --------------------------------------------------------------------------- fixtures
+
+
+@dataclass
+class Tiny:
+    cfg: Path  # the config
+    ref: Path  # its uninterrupted run
+    records: int  # records in it
+    seconds: float  # wall time of that run (start-up included)
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> Tiny:
+    """The tiny sample and one uninterrupted run of it by the command line: the reference."""
+    d = tmp_path_factory.mktemp("reference")
+    cfg = d / "tiny.yaml"
+    cfg.write_text(TINY)
+    ref = d / "reference.h5"
+    t0 = time.monotonic()
+    rc, out, err = _run(cfg, ref, env={"PYTHONHASHSEED": "0"})
+    seconds = time.monotonic() - t0
+    assert rc == 0, err
+    assert "Traceback" not in err and "warning" not in err
+    with read_run(ref) as run:
+        stages = run.steps["stage"].tolist()
+        # both stages ran; compaction ended on its equilibrium test, not on max_duration
+        assert stages[0] == "compaction" and stages[-1] == "shear"
+        assert "equilibrium reached" in err
+        assert len(run) > 30
+        return Tiny(cfg, ref, len(run), seconds)
+
+
+# --------------------------------------------------------------------------- tests
+
+
+def test_same_config_and_seed_give_the_same_bits(tiny, tmp_path):
+    """Run after run the file's data are identical: here in this process (another hash
+    seed, the engine already used by other tests) against the command line's reference."""
+    cfg, ref = tiny.cfg, tiny.ref
+    again = tmp_path / "again.h5"
+    assert run_config(load_config(cfg), again, quiet=True) == again
+    _assert_same_run(again, ref)
+
+
+def test_stop_at_a_stage_boundary_then_resume(tiny, tmp_path):
+    """Stopped on the last record of the compaction, the resume starts the shear afresh."""
+    cfg, ref = tiny.cfg, tiny.ref
+    config = load_config(cfg)
+    path = tmp_path / "boundary.h5"
+    with pytest.raises(RunInterrupted) as info:
+        run_config(config, path, quiet=True, stop_after=lambda p: p.last)
+    assert info.value.path == path
+    with read_run(path) as run:
+        assert set(run.steps["stage"]) == {"compaction"}
+        assert int(run.steps["step"].iloc[-1]) == info.value.step
+        n = len(run)
+    assert _assert_prefix_of(path, ref) == n
+    run_config(config, path, resume=True, quiet=True)
+    _assert_same_run(path, ref)
+
+
+def test_sigkill_at_random_moments_then_resume(tiny, tmp_path):
+    """Kill -9 at random moments, resume each time: nothing lost, the end result is identical."""
+    cfg, ref = tiny.cfg, tiny.ref
+    path = tmp_path / "killed.h5"
+    rng = random.Random(20251212)
+    kills, kills_with_records, seen = 0, 0, 0
+    delays = []
+    for _ in range(30):  # processes started: bounded (about 7 are needed)
+        if kills >= 6:
+            break
+        resume = path.exists()
+        proc = _start(cfg, path, "--quiet", *(["--resume"] if resume else []))
+        t0 = time.monotonic()
+        if rng.random() < 0.3:  # anywhere: start-up, file set-up or rebuild, steps, appends
+            time.sleep(rng.uniform(0.05, 0.6 * tiny.seconds))
+        else:  # a few records further (never the last), then a little later
+            _wait_records(path, min(seen + rng.randint(1, 8), tiny.records - 1), proc)
+            time.sleep(rng.uniform(0.0, 0.05))
+        proc.send_signal(signal.SIGKILL)
+        rc, _, err = _finish(proc)
+        delays.append(round(time.monotonic() - t0, 2))
+        if rc == 0:  # it ran to the end before the kill: check it, then start afresh
+            _assert_same_run(path, ref)
+            path.unlink()
+            seen = 0
+            continue
+        assert rc == -signal.SIGKILL, err
+        kills += 1
+        if not path.exists():  # killed before the file was first created
+            assert seen == 0 and not resume
+            continue
+        # every record committed before the kill reads back, bit for bit the reference's
+        n = _assert_prefix_of(path, ref)
+        assert n >= seen, f"records lost: {seen} before the kill, {n} after"
+        kills_with_records += n > 0
+        seen = n
+    assert kills >= 6 and kills_with_records >= 4, (kills, kills_with_records, delays)
+    rc, _, err = _run(cfg, path, "--resume", "--quiet")
+    assert rc == 0, err
+    _assert_same_run(path, ref)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["killed.h5"]  # nothing left beside
+
+
+def test_resume_of_a_complete_run_changes_nothing(tiny, tmp_path):
+    cfg, ref = tiny.cfg, tiny.ref
+    path = tmp_path / "complete.h5"
+    shutil.copy2(ref, path)
+    before = (path.read_bytes(), path.stat().st_mtime_ns)
+    rc, out, err = _run(cfg, path, "--resume")
+    assert rc == 0, err
+    assert "run already complete" in out + err
+    assert (path.read_bytes(), path.stat().st_mtime_ns) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["complete.h5"]
+
+
+def test_sigint_stops_at_a_step_end_then_resume_completes_identically(tiny, tmp_path):
+    cfg, ref, total = tiny.cfg, tiny.ref, tiny.records
+    path = tmp_path / "interrupted.h5"
+    proc = _start(cfg, path)
+    target = total // 3
+    assert _wait_records(path, target, proc) >= target and proc.poll() is None
+    proc.send_signal(signal.SIGINT)
+    rc, out, err = _finish(proc)
+    assert rc == 130, err
+    assert "Traceback" not in err
+    last = err.strip().splitlines()[-1]
+    assert "interrupted at step" in last and "--resume" in last and str(path) in last
+    n = _assert_prefix_of(path, ref)  # all records written so far, as the reference's
+    assert target <= n < total
+    with read_run(path) as run:
+        last_step = int(run.steps["step"].iloc[-1])
+    stopped = int(re.search(r"interrupted at step (\d+)", last).group(1))
+    assert 0 <= stopped - last_step < EVERY  # stopped at the end of a step after the record
+    # the message's command continues it
+    command = last.split("Continue with: ", 1)[1].split()
+    assert command[:2] == ["cdsim", "run"] and command[-1] == "--resume"
+    # (while someone keeps the file open with read_run: readers must not block the writer)
+    with read_run(path) as watcher:
+        rc, out, err = _finish(
+            subprocess.Popen(
+                [str(CDSIM), *command[1:]], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                text=True,
+            )
+        )  # fmt: skip
+        assert len(watcher) == n
+    assert rc == 0, err
+    assert f"after record {n - 1}" in err
+    _assert_same_run(path, ref)
+
+
+def _limit_file_size(limit: int):  # noqa: ANN202
+    def set_limit() -> None:  # in the child, before exec
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # writes then fail with EFBIG
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    return set_limit
+
+
+@pytest.mark.parametrize("fraction", [0.5, 0.05])
+def test_write_error_ends_cleanly_and_keeps_complete_records(tiny, tmp_path, fraction):
+    """A full disk (file size limit): exit 1, one error line, the file readable, then resume."""
+    cfg, ref = tiny.cfg, tiny.ref
+    limit = int(ref.stat().st_size * fraction)
+    path = tmp_path / "full.h5"
+    proc = _start(cfg, path, "--quiet", preexec_fn=_limit_file_size(limit))
+    rc, out, err = _finish(proc)
+    assert rc == 1, err
+    assert out == "" and "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    assert "File too large" in lines[0]
+    if path.exists():
+        assert path.stat().st_size <= limit
+        n = _assert_prefix_of(path, ref)
+        assert f"keeps its {n} complete records" in lines[0]
+        assert "--resume" in lines[0]
+        extra = ["--resume"]
+    else:  # failed while creating the file (before any record): nothing left behind
+        extra = []
+    _no_temporaries(tmp_path)
+    if fraction == 0.5:  # once there is room again, the run continues to the same end
+        rc, _, err = _run(cfg, path, "--quiet", *extra)
+        assert rc == 0, err
+        _assert_same_run(path, ref)
