@@ -354,7 +354,12 @@ def run_config(
     quiet: bool = False,
     stop_after: Callable[[Progress], bool] | None = None,
 ) -> Path:
-    """Run every stage of config into the run file `out`; returns its path."""
+    """Run every stage of config into the run file `out`; returns its path.
+
+    Raises :class:`RunInterrupted` after a SIGINT (or when ``stop_after`` returns
+    True for a record) and :class:`RunWriteError` when a write fails; either way the
+    file keeps every complete record and ``resume=True`` continues it bit for bit.
+    """
     from .runfile import RunFileError, RunWriter, read_run
 
     out = Path(out)
