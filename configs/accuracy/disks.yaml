@@ -1,0 +1,31 @@
+# Accuracy benchmark base (scripts/bench_accuracy.py): S2's protocol (configs/small/disks.yaml)
+# at 150 disks, biaxial to eq = 0.15, so that the reference, its convergence check and the
+# sweep fit about 45 minutes of one core. The compaction below runs ONCE with this solver;
+# every variant starts its biaxial stage from that state with its own dt / tolerance / cap.
+# `--full` overrides count 400 and eq 0.4 (configs/small/disks.yaml).
+name: accuracy-disks
+seed: 1
+density: 2600.0
+friction: {grain_grain: 0.4, grain_wall: 0.0}
+sample:
+  shape: disk
+  count: 150
+  size_classes:
+    - {diameter: 0.025, fraction: 0.50}
+    - {diameter: 0.0375, fraction: 0.34}
+    - {diameter: 0.05, fraction: 0.16}
+  aspect_ratio: 2.0
+  wall_mass: auto
+solver: {dt: 1.0e-3, tolerance: 1.666e-4, max_iterations: 10000, theta: 0.5}
+stages:
+  - name: compaction
+    kind: isotropic
+    confining_stress: 1.0e4
+    max_duration: 15.0
+    until: {kinetic_energy: 1.0e-6, stress_error: 0.01, checks: 10, check_every: 50}
+  - name: shear
+    kind: biaxial
+    confining_stress: 1.0e4
+    velocity: 0.01
+    until: {eq: 0.15}
+output: {every: 30}
