@@ -39,7 +39,6 @@ bottom (+y), top (-y).
 from __future__ import annotations
 
 import math
-import time as _time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -317,8 +316,3 @@ def run_stage(
         if stop_requested() and not state.done:
             break
     return state
-
-
-def now() -> float:
-    """Wall-clock seconds (for progress estimates only)."""
-    return _time.perf_counter()
