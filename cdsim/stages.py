@@ -225,6 +225,7 @@ def run_stage(
         model = stage_model(base, kind, wall_mass, state.phase)
     h = model.dt
     warned = False
+    warnings: list[str] = []  # issued since the last record, reported with the next one
     rate = 0.0
     if kind == "isotropic":
         rate = strain_rate or auto_strain_rate(base, state.l0, state.h0)
@@ -249,7 +250,6 @@ def run_stage(
         width, height = box_dimensions(data) if model.n_walls == 4 else (1.0, 1.0)
         sxx = syy = qp = e1 = e2 = 0.0
         inertia = float("nan")
-        warnings: list[str] = []
         if box:
             sxx, syy = wall_stresses(data, width, height)
             p = 0.5 * (sxx + syy)
@@ -313,6 +313,7 @@ def run_stage(
                 reason=state.reason, warnings=warnings,
             )  # fmt: skip
             on_record(prog, state)
+            warnings = []
         if stop_requested() and not state.done:
             break
     return state

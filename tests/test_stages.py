@@ -88,3 +88,47 @@ def test_stress_controlled_walls_stay_steady(compacted):
     assert abs(right.mean() - 1) < 0.01 and abs(top.mean() - 1) < 0.01
     # and at rest: it moves less than 1e-4 grain diameters per step
     assert max(speed) * model.dt < 1e-4 * 0.025
+
+
+FAST_SHEAR = """
+name: fast-shear
+seed: 2
+density: 2600.0
+friction: {grain_grain: 0.4, grain_wall: 0.0}
+sample:
+  shape: disk
+  count: 40
+  size_classes:
+    - {diameter: 0.025, fraction: 0.6}
+    - {diameter: 0.03, fraction: 0.4}
+solver: {dt: 1.0e-3}
+stages:
+  - {name: compaction, kind: isotropic, confining_stress: 1.0e4, max_duration: 2.0,
+     until: {checks: 3, check_every: 20}}
+  - {name: shear, kind: biaxial, confining_stress: 1.0e4, velocity: %s,
+     until: {e1: 0.004}}
+output: {every: 10}
+"""
+
+
+@pytest.mark.parametrize("velocity, warns", [(0.01, False), (1.0, True)])
+def test_inertia_number_is_recorded_and_a_fast_shear_warns(tmp_path, capsys, velocity, warns):
+    from cdsim import read_run
+    from cdsim.run import run_config
+
+    cfg = parse_text(FAST_SHEAR % velocity, source="fast.yaml")
+    run_config(cfg, tmp_path / "f.h5")
+    err = capsys.readouterr().err
+    with read_run(tmp_path / "f.h5") as run:
+        s = run.steps
+        shear = s[s["stage"] == "shear"]
+        inertia = shear["inertia_number"].to_numpy()
+        # I = (v / h) <d> sqrt(rho / p), GDR MiDi form
+        d = 0.6 * 0.025 + 0.4 * 0.03
+        p = 0.5 * (shear["sxx_walls"] + shear["syy_walls"]).to_numpy()
+        expected = velocity / shear["height"].to_numpy() * d * np.sqrt(2600.0 / p)
+        assert np.allclose(inertia, expected, rtol=0.02)
+        # the e1 stopping rule: stops on the first step past it
+        last = shear.iloc[-1]
+        assert 0.004 <= last["e1"] < 0.004 + 1.5 * velocity * 1e-3 / last["height"]
+    assert ("not quasi-static" in err) == warns
