@@ -123,6 +123,14 @@ class Data:
     scratch: object = None  # solver scratch arrays (not state; never saved)
 
 
+def wall_inverse_mass(mode: np.ndarray, mass: np.ndarray) -> np.ndarray:
+    """(nw,) 1/M for force-driven walls with a mass, 0 for every other wall (1/kg)."""
+    mode = np.asarray(mode, np.int8)
+    mass = np.asarray(mass, np.float64)
+    safe = np.where(mass > 0, mass, 1.0)
+    return np.where((mode == WALL_FORCE) & (mass > 0), 1.0 / safe, 0.0)
+
+
 def make_model(
     *,
     shape: np.ndarray,
@@ -174,10 +182,7 @@ def make_model(
         raise ValueError("wall normals must be non-zero")
     wall_normal = wall_normal / lengths[:, None] if nw else wall_normal
     mode = np.zeros(nw, np.int8) if wall_mode is None else np.asarray(wall_mode, np.int8)
-    wmass = np.zeros(nw) if wall_mass is None else np.asarray(wall_mass, np.float64)
-    inv_wmass = np.where(
-        (mode == WALL_FORCE) & (wmass > 0), 1.0 / np.where(wmass > 0, wmass, 1.0), 0.0
-    )
+    inv_wmass = wall_inverse_mass(mode, np.zeros(nw) if wall_mass is None else wall_mass)
     rmin = float(radius.min()) if n else 1.0
     return Model(
         n_bodies=n,

@@ -40,6 +40,7 @@ from .contacts import KIND_NAMES
 from .generate import generate_sample
 from .model import WALL_FIXED, WALL_FORCE, WALL_VELOCITY, Data, Model, make_data, make_model
 from .shapes import SHAPE_NAMES, body_area
+from .simulate import contact_forces
 from .stages import (
     BOX_NORMALS,
     BOX_WALLS,
@@ -154,12 +155,13 @@ def contact_table(model: Model, data: Data) -> dict[str, np.ndarray]:
     jb = np.where(j >= 0, j, 0)
     lx = np.where(j >= 0, xm[jb] - xm[i], c.x[:nc] - xm[i])
     ly = np.where(j >= 0, ym[jb] - ym[i], c.y[:nc] - ym[i])
+    fn, ft = contact_forces(model, data)
     ids = np.arange(nc, dtype=np.int64)
     ids[slot == 1] -= 1
     return {
         "i": i, "j": j, "kind": np.asarray(KIND_NAMES)[c.kind[:nc]], "contact": ids,
         "slot": slot, "x": c.x[:nc].copy(), "y": c.y[:nc].copy(), "nx": c.nx[:nc].copy(),
-        "ny": c.ny[:nc].copy(), "fn": data.contact_rn / h, "ft": data.contact_rt / h,
+        "ny": c.ny[:nc].copy(), "fn": fn, "ft": ft,
         "gap": c.gap[:nc].copy(), "lx": lx, "ly": ly,
     }  # fmt: skip
 

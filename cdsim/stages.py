@@ -44,7 +44,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .model import WALL_FIXED, WALL_FORCE, WALL_VELOCITY, Data, Model
+from .model import WALL_FIXED, WALL_FORCE, WALL_VELOCITY, Data, Model, wall_inverse_mass
 from .simulate import kinetic_energy, step
 
 LEFT, RIGHT, BOTTOM, TOP = 0, 1, 2, 3
@@ -115,9 +115,7 @@ def wall_stresses(data: Data, width: float, height: float) -> tuple[float, float
 def with_wall_drives(model: Model, modes, masses) -> Model:
     """The same model with other wall drive modes and masses (a stage's walls)."""
     modes = np.asarray(modes, np.int8)
-    masses = np.asarray(masses, float)
-    inv = np.where((modes == WALL_FORCE) & (masses > 0), 1.0 / np.where(masses > 0, masses, 1), 0.0)
-    return replace(model, wall_mode=modes, wall_inv_mass=inv)
+    return replace(model, wall_mode=modes, wall_inv_mass=wall_inverse_mass(modes, masses))
 
 
 def stage_model(model: Model, kind: str, wall_mass: np.ndarray, phase: int = 1) -> Model:

@@ -118,9 +118,8 @@ def test_force_driven_wall_reaches_equilibrium_with_its_load():
     # the grains push back with the imposed force and the piston is at rest
     assert -data.wall_reaction[top, 1] == pytest.approx(force, rel=2e-3)
     assert abs(data.wall_vy[top]) < 1e-4
-    bottom = data.wall_reaction[0, 1]
-    weight_free = 0.0  # no gravity: the bottom carries the piston force
-    assert bottom == pytest.approx(force + weight_free, rel=2e-3)
+    # no gravity: the bottom carries exactly the piston force
+    assert data.wall_reaction[0, 1] == pytest.approx(force, rel=2e-3)
 
 
 def test_disk_pairs_are_disk_disk_kind():
