@@ -68,6 +68,7 @@ class Model:
     alert: float  # m: contact points with a predicted gap below it enter the solve
     skin: float  # m: Verlet skin of the candidate lists
     relaxation: float = 1.0  # NLGS relaxation factor omega in (0, 2)
+    threads: int = 2  # threads of the NLGS sweep (1 or 2); the numbers do not depend on it
 
     @property
     def has_polygons(self) -> bool:
@@ -152,6 +153,7 @@ def make_model(
     alert: float | None = None,
     skin: float | None = None,
     relaxation: float = 1.0,
+    threads: int = 2,
 ) -> Model:
     """Build a Model from per-body shape codes, side counts and circumscribed diameters.
 
@@ -213,6 +215,7 @@ def make_model(
         alert=float(alert) if alert is not None else 0.1 * rmin,
         skin=float(skin) if skin is not None else 0.5 * rmin,
         relaxation=float(relaxation),
+        threads=int(threads),
     )
 
 

@@ -81,7 +81,7 @@ def build_scene(config: Config) -> Scene:
         mu_wall=config.friction.grain_wall, gravity=config.gravity, dt=solver.dt,
         theta=solver.theta, tolerance=solver.tolerance, max_iterations=solver.max_iterations,
         norm=solver.norm, alert=solver.alert, skin=solver.verlet_skin,
-        relaxation=solver.relaxation,
+        relaxation=solver.relaxation, threads=solver.threads,
     )  # fmt: skip
     if config.sample is not None:
         sp = config.sample

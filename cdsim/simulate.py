@@ -21,10 +21,11 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numba import njit
 
-from . import collide, partition, solver
+from . import collide, partition, solver, sync
 from .contacts import ContactBuffer, contact_keys
 from .model import WALL_FORCE, Data, Model
 
@@ -201,6 +202,7 @@ def detect(model: Model, data: Data) -> int:
 
 
 SWEEP_TILE = 2048  # points per colouring tile (PERFORMANCE-NOTES)
+PARALLEL_MIN_POINTS = 256  # fewer contact points: one part, no thread launch per sweep
 
 
 class _Work:
@@ -212,7 +214,8 @@ class _Work:
 
     def __init__(self) -> None:
         self.capacity = -1
-        self.n_g = 0
+        self.bounds = np.zeros(7, np.int64)  # the six sweep segments (solver.sweep_order)
+        self.body_part = np.zeros(0, np.int64)
 
     def ensure(self, n: int) -> None:
         if n > self.capacity:
@@ -233,7 +236,12 @@ def prepare(model: Model, data: Data) -> None:
         data.scratch = _Work()
     work = data.scratch
     work.ensure(nc)
-    work.n_g = solver.sweep_order(nc, buf.i, buf.j, model.n_bodies, SWEEP_TILE, work.order)
+    if work.body_part.size != model.n_bodies:
+        work.body_part = np.zeros(model.n_bodies, np.int64)
+    solver.split_bodies(model.n_bodies, data.body_x, data.body_y, PARALLEL_MIN_POINTS, nc,
+                        work.body_part)  # fmt: skip
+    solver.sweep_order(nc, buf.i, buf.j, work.body_part, model.wall_inv_mass > 0.0,
+                       model.n_bodies, SWEEP_TILE, work.order, work.bounds)  # fmt: skip
     solver.prepare(
         nc, work.order, buf.i, buf.j, buf.x, buf.y, buf.nx, buf.ny, buf.gap,
         data.body_x, data.body_y, model.body_inv_mass, model.body_inv_inertia,
@@ -242,6 +250,21 @@ def prepare(model: Model, data: Data) -> None:
         work.i, work.j, work.nx, work.ny, work.cni, work.cti, work.cnj, work.ctj, work.wnn,
         work.wtt, work.wnt, work.bias, work.mu,
     )  # fmt: skip
+
+
+def use_threads(model: Model, bounds: np.ndarray) -> bool:
+    """Whether the sweep runs on two threads: two non-empty parts, two threads allowed and free.
+
+    The split into parts is made whatever the thread count, so the numbers
+    never depend on this choice (solver.nlgs_threads gives solver.nlgs's).
+    """
+    return (
+        model.threads >= 2
+        and bounds[2] > 0
+        and bounds[4] > bounds[2]
+        and sync.SUPPORTED
+        and numba.get_num_threads() >= 2
+    )
 
 
 def solve(model: Model, data: Data) -> None:
@@ -260,8 +283,9 @@ def solve(model: Model, data: Data) -> None:
               model.body_inv_inertia)  # fmt: skip
     args_w = (data.wall_vx, data.wall_vy, model.wall_nx, model.wall_ny, model.wall_inv_mass)
     solver.apply_impulses(*args_c, work.rn, work.rt, *args_v, *args_w)
-    it, res, ok = solver.nlgs(
-        nc, work.n_g, *args_c[1:], work.wnn, work.wtt, work.wnt, work.bias, work.mu, work.rn,
+    kernel = solver.nlgs_threads if use_threads(model, work.bounds) else solver.nlgs
+    it, res, ok = kernel(
+        work.bounds, *args_c[1:], work.wnn, work.wtt, work.wnt, work.bias, work.mu, work.rn,
         work.rt, *args_v, *args_w, model.tolerance, model.max_iterations, model.norm,
         model.has_polygons, model.mu_grain > 0.0, model.mu_wall > 0.0, model.relaxation,
     )  # fmt: skip

@@ -55,7 +55,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
+
+from cdsim import sync
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
@@ -213,74 +215,400 @@ def apply_impulses(
 
 
 @njit(cache=True)
-def sweep_order(n_c, c_i, c_j, n_bodies, tile, out_order):
-    """Sweep order of the n_c points; returns n_g, the number of grain-grain points.
+def split_bodies(n_bodies, body_x, body_y, min_points, n_points, out_part):
+    """Part (0 or 1) of every body for the two-part parallel sweep; returns the number of parts.
 
-    Grain-grain points come first, in their (spatial) detection order cut into
-    tiles of `tile` points, each tile sorted by a greedy colouring so that
-    consecutive points share no body (PERFORMANCE-NOTES: the update of a
-    point then does not wait on the previous one's velocities); wall points
-    follow in detection order. Deterministic.
+    The bodies are cut at the median of their coordinate along the sample's
+    longer side, so the two parts hold about as many bodies (and contacts)
+    each and only the contacts across the cut line join both. With fewer than
+    `min_points` contact points the split is not worth a thread launch: every
+    body is in part 0 and 1 is returned. Deterministic (ties broken by index).
     """
+    if n_bodies < 2 or n_points < min_points:
+        for b in range(n_bodies):
+            out_part[b] = 0
+        return 1
+    x0 = body_x[:n_bodies].min()
+    x1 = body_x[:n_bodies].max()
+    y0 = body_y[:n_bodies].min()
+    y1 = body_y[:n_bodies].max()
+    coord = body_x[:n_bodies] if x1 - x0 > y1 - y0 else body_y[:n_bodies]
+    rank = np.argsort(coord, kind="mergesort")
+    half = n_bodies // 2
+    for r in range(n_bodies):
+        out_part[rank[r]] = 0 if r < half else 1
+    return 2
+
+
+@njit(cache=True)
+def sweep_order(n_c, c_i, c_j, body_part, wall_shared, n_bodies, tile, out_order, out_bounds):
+    """Sweep order of the n_c points in six segments; out_bounds (7,) gets their limits.
+
+    Segments, in order: grain-grain points of part 0, grain-wall points of
+    part 0, the same two for part 1, grain-grain points across the cut, and
+    the points on walls whose velocity is an unknown (`wall_shared`: an
+    imposed-force wall, touched by both parts). Segments 0-1 and 2-3 share no
+    body and no moving wall, so the two parts can be swept at the same time
+    (:func:`nlgs`); the last two segments follow serially.
+
+    Inside each grain-grain segment the (spatial) detection order is cut into
+    tiles of `tile` points, each tile sorted by a greedy colouring so that
+    consecutive points share no body (PERFORMANCE-NOTES: the update of a point
+    then does not wait on the previous one's velocities); wall points stay in
+    detection order. Deterministic.
+    """
+    label = np.empty(n_c, np.int64)
+    count_seg = np.zeros(6, np.int64)
+    for k in range(n_c):
+        i = c_i[k]
+        j = c_j[k]
+        if j >= 0:
+            s = 2 * body_part[i] if body_part[i] == body_part[j] else 4
+        else:
+            s = 5 if wall_shared[-1 - j] else 2 * body_part[i] + 1
+        label[k] = s
+        count_seg[s] += 1
+    out_bounds[0] = 0
+    for s in range(6):
+        out_bounds[s + 1] = out_bounds[s] + count_seg[s]
     mask = np.zeros(n_bodies, np.int64)
     colour = np.empty(tile, np.int64)
     idx = np.empty(tile, np.int64)
     count = np.zeros(65, np.int64)
-    n_g = 0
-    for k in range(n_c):
-        if c_j[k] >= 0:
-            n_g += 1
-    q = 0
-    start = 0
-    while start < n_c:
-        # gather the next tile of grain-grain points
-        m = 0
-        k = start
-        while k < n_c and m < tile:
-            if c_j[k] >= 0:
-                idx[m] = k
-                m += 1
-            k += 1
-        start = k
-        for c in range(65):
-            count[c] = 0
-        for a in range(m):
-            k = idx[a]
-            used = mask[c_i[k]] | mask[c_j[k]]
-            c = 0
-            while c < 64 and (used >> c) & 1:
-                c += 1
-            colour[a] = c
-            count[c + 1] += 1
-            if c < 64:
-                bit = np.int64(1) << c
-                mask[c_i[k]] |= bit
-                mask[c_j[k]] |= bit
-        for c in range(64):
-            count[c + 1] += count[c]
-        for a in range(m):
-            out_order[q + count[colour[a]]] = idx[a]
-            count[colour[a]] += 1
-        for a in range(m):
-            k = idx[a]
-            mask[c_i[k]] = 0
-            mask[c_j[k]] = 0
-        q += m
-    for k in range(n_c):
-        if c_j[k] < 0:
-            out_order[q] = k
-            q += 1
-    return n_g
+    for s in range(6):
+        q = out_bounds[s]
+        if s % 2 == 1 or s == 5:
+            for k in range(n_c):
+                if label[k] == s:
+                    out_order[q] = k
+                    q += 1
+            continue
+        start = 0
+        while start < n_c:
+            # gather the next tile of this segment's points
+            m = 0
+            k = start
+            while k < n_c and m < tile:
+                if label[k] == s:
+                    idx[m] = k
+                    m += 1
+                k += 1
+            start = k
+            for c in range(65):
+                count[c] = 0
+            for a in range(m):
+                k = idx[a]
+                used = mask[c_i[k]] | mask[c_j[k]]
+                c = 0
+                while c < 64 and (used >> c) & 1:
+                    c += 1
+                colour[a] = c
+                count[c + 1] += 1
+                if c < 64:
+                    bit = np.int64(1) << c
+                    mask[c_i[k]] |= bit
+                    mask[c_j[k]] |= bit
+            for c in range(64):
+                count[c + 1] += count[c]
+            for a in range(m):
+                out_order[q + count[colour[a]]] = idx[a]
+                count[colour[a]] += 1
+            for a in range(m):
+                k = idx[a]
+                mask[c_i[k]] = 0
+                mask[c_j[k]] = 0
+            q += m
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _grain_points(
+    k0, k1, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
+    c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, norm, coupled, friction, relax, out,
+):  # fmt: skip
+    """One Gauss-Seidel pass over the grain-grain points [k0, k1); adds its norms to out (4,).
+
+    out += (sum |W dr|^2, sum |W r|^2, sum |W r|, max |W dr|^2), the terms of
+    the convergence norms of :func:`nlgs`. friction False: normal part only.
+    """
+    sum_d = 0.0
+    sum_r = 0.0
+    sum_abs_r = 0.0
+    max_d = 0.0
+    for k in range(k0, k1 if friction else k0):
+        i = c_i[k]
+        j = c_j[k]
+        nx = c_nx[k]
+        ny = c_ny[k]
+        cni = c_cni[k]
+        cti = c_cti[k]
+        cnj = c_cnj[k]
+        ctj = c_ctj[k]
+        dvx = vx[j] - vx[i]
+        dvy = vy[j] - vy[i]
+        un = dvx * nx + dvy * ny + om[j] * cnj - om[i] * cni
+        ut = -dvx * ny + dvy * nx + om[j] * ctj - om[i] * cti
+        wnn = c_wnn[k]
+        wtt = c_wtt[k]
+        wnt = c_wnt[k]
+        rn0 = rn[k]
+        rt0 = rt[k]
+        bn = un - wnn * rn0 - wnt * rt0 + c_bias[k]
+        bt = ut - wnt * rn0 - wtt * rt0
+        if coupled:
+            rn1, rt1 = local_solve(wnn, wtt, wnt, bn, bt, c_mu[k])
+        else:
+            rn1 = max(0.0, -bn / wnn)
+            lim = c_mu[k] * rn1
+            rt1 = min(max(-bt / wtt, -lim), lim)
+        if relax != 1.0:
+            rn1 = max(0.0, rn0 + relax * (rn1 - rn0))
+            lim = c_mu[k] * rn1
+            rt1 = min(max(rt0 + relax * (rt1 - rt0), -lim), lim)
+        drn = rn1 - rn0
+        drt = rt1 - rt0
+        rn[k] = rn1
+        rt[k] = rt1
+        px = drn * nx - drt * ny
+        py = drn * ny + drt * nx
+        mi = inv_mass[i]
+        mj = inv_mass[j]
+        vx[i] -= mi * px
+        vy[i] -= mi * py
+        om[i] -= inv_inertia[i] * (drn * cni + drt * cti)
+        vx[j] += mj * px
+        vy[j] += mj * py
+        om[j] += inv_inertia[j] * (drn * cnj + drt * ctj)
+        a = wnn * drn
+        b = wtt * drt
+        d2 = a * a + b * b
+        sum_d += d2
+        a = wnn * rn1
+        b = wtt * rt1
+        r2 = a * a + b * b
+        sum_r += r2
+        if norm == 1:
+            sum_abs_r += math.sqrt(r2)
+            max_d = max(max_d, d2)
+    for k in range(k1 if friction else k0, k1):
+        i = c_i[k]
+        j = c_j[k]
+        nx = c_nx[k]
+        ny = c_ny[k]
+        cni = c_cni[k]
+        cnj = c_cnj[k]
+        un = (vx[j] - vx[i]) * nx + (vy[j] - vy[i]) * ny + om[j] * cnj - om[i] * cni
+        wnn = c_wnn[k]
+        rn0 = rn[k]
+        rn1 = max(0.0, rn0 + relax * ((wnn * rn0 - un - c_bias[k]) / wnn - rn0))
+        drn = rn1 - rn0
+        rn[k] = rn1
+        mi = inv_mass[i]
+        mj = inv_mass[j]
+        vx[i] -= mi * drn * nx
+        vy[i] -= mi * drn * ny
+        om[i] -= inv_inertia[i] * drn * cni
+        vx[j] += mj * drn * nx
+        vy[j] += mj * drn * ny
+        om[j] += inv_inertia[j] * drn * cnj
+        d2 = (wnn * drn) ** 2
+        sum_d += d2
+        r2 = (wnn * rn1) ** 2
+        sum_r += r2
+        if norm == 1:
+            sum_abs_r += math.sqrt(r2)
+            max_d = max(max_d, d2)
+    out[0] += sum_d
+    out[1] += sum_r
+    out[2] += sum_abs_r
+    out[3] = max(out[3], max_d)
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _wall_points(
+    k0, k1, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_wnn, c_wtt, c_wnt, c_bias, c_mu, rn, rt,
+    vx, vy, om, inv_mass, inv_inertia, wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
+    norm, coupled, friction, relax, out,
+):  # fmt: skip
+    """One Gauss-Seidel pass over the grain-wall points [k0, k1) (j = -1 - wall); norms to out.
+
+    A wall with an inverse mass (imposed force) takes the reaction along its
+    normal; the others are never written (so two threads may read them).
+    """
+    sum_d = 0.0
+    sum_r = 0.0
+    sum_abs_r = 0.0
+    max_d = 0.0
+    for k in range(k0, k1 if friction else k0):
+        i = c_i[k]
+        w = -1 - c_j[k]
+        nx = c_nx[k]
+        ny = c_ny[k]
+        cni = c_cni[k]
+        cti = c_cti[k]
+        dvx = wall_vx[w] - vx[i]
+        dvy = wall_vy[w] - vy[i]
+        un = dvx * nx + dvy * ny - om[i] * cni
+        ut = -dvx * ny + dvy * nx - om[i] * cti
+        wnn = c_wnn[k]
+        wtt = c_wtt[k]
+        wnt = c_wnt[k]
+        rn0 = rn[k]
+        rt0 = rt[k]
+        bn = un - wnn * rn0 - wnt * rt0 + c_bias[k]
+        bt = ut - wnt * rn0 - wtt * rt0
+        if coupled:
+            rn1, rt1 = local_solve(wnn, wtt, wnt, bn, bt, c_mu[k])
+        else:
+            rn1 = max(0.0, -bn / wnn)
+            lim = c_mu[k] * rn1
+            rt1 = min(max(-bt / wtt, -lim), lim)
+        if relax != 1.0:
+            rn1 = max(0.0, rn0 + relax * (rn1 - rn0))
+            lim = c_mu[k] * rn1
+            rt1 = min(max(rt0 + relax * (rt1 - rt0), -lim), lim)
+        drn = rn1 - rn0
+        drt = rt1 - rt0
+        rn[k] = rn1
+        rt[k] = rt1
+        px = drn * nx - drt * ny
+        py = drn * ny + drt * nx
+        mi = inv_mass[i]
+        vx[i] -= mi * px
+        vy[i] -= mi * py
+        om[i] -= inv_inertia[i] * (drn * cni + drt * cti)
+        wm = wall_inv_mass[w]
+        if wm > 0.0:
+            ds = wm * (px * wall_nx[w] + py * wall_ny[w])
+            wall_vx[w] += ds * wall_nx[w]
+            wall_vy[w] += ds * wall_ny[w]
+        a = wnn * drn
+        b = wtt * drt
+        d2 = a * a + b * b
+        sum_d += d2
+        a = wnn * rn1
+        b = wtt * rt1
+        r2 = a * a + b * b
+        sum_r += r2
+        if norm == 1:
+            sum_abs_r += math.sqrt(r2)
+            max_d = max(max_d, d2)
+    for k in range(k1 if friction else k0, k1):
+        i = c_i[k]
+        w = -1 - c_j[k]
+        nx = c_nx[k]
+        ny = c_ny[k]
+        cni = c_cni[k]
+        un = (wall_vx[w] - vx[i]) * nx + (wall_vy[w] - vy[i]) * ny - om[i] * cni
+        wnn = c_wnn[k]
+        rn0 = rn[k]
+        rn1 = max(0.0, rn0 + relax * ((wnn * rn0 - un - c_bias[k]) / wnn - rn0))
+        drn = rn1 - rn0
+        rn[k] = rn1
+        mi = inv_mass[i]
+        vx[i] -= mi * drn * nx
+        vy[i] -= mi * drn * ny
+        om[i] -= inv_inertia[i] * drn * cni
+        wm = wall_inv_mass[w]
+        if wm > 0.0:
+            ds = wm * drn * (nx * wall_nx[w] + ny * wall_ny[w])
+            wall_vx[w] += ds * wall_nx[w]
+            wall_vy[w] += ds * wall_ny[w]
+        d2 = (wnn * drn) ** 2
+        sum_d += d2
+        r2 = (wnn * rn1) ** 2
+        sum_r += r2
+        if norm == 1:
+            sum_abs_r += math.sqrt(r2)
+            max_d = max(max_d, d2)
+    out[0] += sum_d
+    out[1] += sum_r
+    out[2] += sum_abs_r
+    out[3] = max(out[3], max_d)
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _sweep_segment_pair(
+    p, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
+    c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
+    wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
+    norm, coupled, grain_friction, wall_friction, relax, sums,
+):  # fmt: skip
+    """Sweep part p (0, 1, or 2 = the serial points): its grain segment, then its wall segment.
+
+    Segments 2p (grain-grain) and 2p + 1 (grain-wall) of :func:`sweep_order`;
+    the norm terms go to sums[p, :4].
+    """
+    for b in range(4):
+        sums[p, b] = 0.0
+    _grain_points(
+        bounds[2 * p], bounds[2 * p + 1], c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj,
+        c_wnn, c_wtt, c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, norm,
+        coupled, grain_friction, relax, sums[p],
+    )  # fmt: skip
+    _wall_points(
+        bounds[2 * p + 1], bounds[2 * p + 2], c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_wnn, c_wtt,
+        c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, wall_vx, wall_vy,
+        wall_nx, wall_ny, wall_inv_mass, norm, coupled, wall_friction, relax, sums[p],
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def _residual(sums, n_c, norm):
+    """(residual, stop) of a sweep from the three parts' norm terms, summed in a fixed order.
+
+    quad = sqrt(sum |W dr|^2 / sum |W r|^2); max = max |W dr| / mean |W r|.
+    stop without a residual when every impulse is zero (nothing to converge).
+    """
+    sum_d = (sums[0, 0] + sums[1, 0]) + sums[2, 0]
+    sum_r = (sums[0, 1] + sums[1, 1]) + sums[2, 1]
+    sum_abs_r = (sums[0, 2] + sums[1, 2]) + sums[2, 2]
+    max_d = max(max(sums[0, 3], sums[1, 3]), sums[2, 3])
+    if sum_r <= 0.0:
+        return 0.0, True
+    if norm == 0:
+        return math.sqrt(sum_d / sum_r), False
+    return math.sqrt(max_d) * n_c / sum_abs_r, False
+
+
+@njit(cache=True)
+def _nlgs_serial(
+    bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
+    c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
+    wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
+    tol, max_iter, norm, coupled, grain_friction, wall_friction, relax, sums,
+):  # fmt: skip
+    """The sweeps of :func:`nlgs` on one thread: part 0, part 1, then the serial points."""
+    n_c = bounds[6]
+    it = 0
+    res = 0.0
+    while it < max_iter:
+        it += 1
+        for p in range(3):
+            _sweep_segment_pair(
+                p, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt,
+                c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, wall_vx,
+                wall_vy, wall_nx, wall_ny, wall_inv_mass, norm, coupled, grain_friction,
+                wall_friction, relax, sums,
+            )  # fmt: skip
+        res, stop = _residual(sums, n_c, norm)
+        if stop or res < tol:
+            return it, res, True
+    return it, res, False
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
 def nlgs(
-    n_c, n_g, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
+    bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
     c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
     wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
     tol, max_iter, norm, coupled, grain_friction, wall_friction, relax,
 ):  # fmt: skip
     """Gauss-Seidel sweeps until convergence; velocities are updated after every local solve.
+
+    bounds (7,): the six segments of :func:`sweep_order`. Each sweep solves
+    part 0 (segments 0-1), part 1 (segments 2-3), then the points across the
+    cut and on imposed-force walls (segments 4-5). :func:`nlgs_threads` runs
+    the same sweeps with parts 0 and 1 on two threads and gives the same numbers.
 
     relax: relaxation factor omega in (0, 2) (LMGC90's RELAX): each local
     solution r* becomes r0 + omega (r* - r0), projected back on the cone
@@ -296,192 +624,125 @@ def nlgs(
     is parallel to n) the exact solution is the branchless
     r_n = max(0, -b_n/W_nn), r_t = clip(-b_t/W_tt, -mu r_n, mu r_n).
 
-    Points [0, n_g) join two grains, points [n_g, n_c) a grain (i) and a wall
-    (j = -1 - w). On entry (vx, vy, om, wall velocities) must equal
-    v_free + M^-1 H r for the entry impulses (rn, rt).
-    Returns (iterations, residual, converged).
+    On entry (vx, vy, om, wall velocities) must equal v_free + M^-1 H r for
+    the entry impulses (rn, rt). Returns (iterations, residual, converged).
     """
-    if n_c == 0:
+    if bounds[6] == 0:
         return 0, 0.0, True
+    sums = np.empty((3, 8))  # norm terms of part 0, part 1 and the serial points
+    return _nlgs_serial(
+        bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
+        c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, wall_vx, wall_vy, wall_nx, wall_ny,
+        wall_inv_mass, tol, max_iter, norm, coupled, grain_friction, wall_friction, relax, sums,
+    )  # fmt: skip
+
+
+_REGISTERED = 16  # sync slots (64 bytes apart): threads started, stop flag
+_STOP = 24
+_SERIAL = 1000  # _REGISTERED value once thread 0 has taken the whole solve
+_START_SPINS = 20000  # rounds thread 0 waits for thread 1 before solving alone
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _nlgs_worker(
+    p, state, out, sums, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn,
+    c_wtt, c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
+    wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
+    tol, max_iter, norm, coupled, grain_friction, wall_friction, relax,
+):  # fmt: skip
+    """Thread p of :func:`nlgs_threads`: sweeps its part; thread 0 also the serial points.
+
+    Per sweep: both parts at once, barrier, thread 0 sweeps the serial points
+    and evaluates the norm, barrier, both stop or go on. If thread 1 has not
+    started after _START_SPINS rounds (a machine too loaded to give it a core,
+    or a runtime running both prange iterations on one thread), thread 0
+    solves alone with the serial sweeps (same order, same numbers) and
+    thread 1 returns at once when it starts.
+    """
+    before = sync.atomic_add(state, _REGISTERED, 1)
+    if p == 1:
+        if before >= _SERIAL:
+            return
+    else:
+        spins = 0
+        while sync.atomic_load(state, _REGISTERED) < 2:
+            spins += 1
+            if spins > sync.SPINS_BEFORE_YIELD:
+                sync.yield_core()
+            if spins > _START_SPINS and sync.atomic_cas(state, _REGISTERED, 1, _SERIAL):
+                it, res, ok = _nlgs_serial(
+                    bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt,
+                    c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, wall_vx,
+                    wall_vy, wall_nx, wall_ny, wall_inv_mass, tol, max_iter, norm, coupled,
+                    grain_friction, wall_friction, relax, sums,
+                )  # fmt: skip
+                out[0] = it
+                out[1] = res
+                out[2] = 1.0 if ok else 0.0
+                return
+    n_c = bounds[6]
+    gen = 0
     it = 0
-    res = 0.0
-    converged = False
-    while it < max_iter:
+    while True:
         it += 1
-        sum_d = 0.0
-        sum_r = 0.0
-        sum_abs_r = 0.0
-        max_d = 0.0
-        for k in range(n_g if grain_friction else 0):
-            i = c_i[k]
-            j = c_j[k]
-            nx = c_nx[k]
-            ny = c_ny[k]
-            cni = c_cni[k]
-            cti = c_cti[k]
-            cnj = c_cnj[k]
-            ctj = c_ctj[k]
-            dvx = vx[j] - vx[i]
-            dvy = vy[j] - vy[i]
-            un = dvx * nx + dvy * ny + om[j] * cnj - om[i] * cni
-            ut = -dvx * ny + dvy * nx + om[j] * ctj - om[i] * cti
-            wnn = c_wnn[k]
-            wtt = c_wtt[k]
-            wnt = c_wnt[k]
-            rn0 = rn[k]
-            rt0 = rt[k]
-            bn = un - wnn * rn0 - wnt * rt0 + c_bias[k]
-            bt = ut - wnt * rn0 - wtt * rt0
-            if coupled:
-                rn1, rt1 = local_solve(wnn, wtt, wnt, bn, bt, c_mu[k])
-            else:
-                rn1 = max(0.0, -bn / wnn)
-                lim = c_mu[k] * rn1
-                rt1 = min(max(-bt / wtt, -lim), lim)
-            if relax != 1.0:
-                rn1 = max(0.0, rn0 + relax * (rn1 - rn0))
-                lim = c_mu[k] * rn1
-                rt1 = min(max(rt0 + relax * (rt1 - rt0), -lim), lim)
-            drn = rn1 - rn0
-            drt = rt1 - rt0
-            rn[k] = rn1
-            rt[k] = rt1
-            px = drn * nx - drt * ny
-            py = drn * ny + drt * nx
-            mi = inv_mass[i]
-            mj = inv_mass[j]
-            vx[i] -= mi * px
-            vy[i] -= mi * py
-            om[i] -= inv_inertia[i] * (drn * cni + drt * cti)
-            vx[j] += mj * px
-            vy[j] += mj * py
-            om[j] += inv_inertia[j] * (drn * cnj + drt * ctj)
-            a = wnn * drn
-            b = wtt * drt
-            d2 = a * a + b * b
-            sum_d += d2
-            a = wnn * rn1
-            b = wtt * rt1
-            r2 = a * a + b * b
-            sum_r += r2
-            if norm == 1:
-                sum_abs_r += math.sqrt(r2)
-                max_d = max(max_d, d2)
-        for k in range(0 if grain_friction else n_g):
-            i = c_i[k]
-            j = c_j[k]
-            nx = c_nx[k]
-            ny = c_ny[k]
-            cni = c_cni[k]
-            cnj = c_cnj[k]
-            un = (vx[j] - vx[i]) * nx + (vy[j] - vy[i]) * ny + om[j] * cnj - om[i] * cni
-            wnn = c_wnn[k]
-            rn0 = rn[k]
-            rn1 = max(0.0, rn0 + relax * ((wnn * rn0 - un - c_bias[k]) / wnn - rn0))
-            drn = rn1 - rn0
-            rn[k] = rn1
-            mi = inv_mass[i]
-            mj = inv_mass[j]
-            vx[i] -= mi * drn * nx
-            vy[i] -= mi * drn * ny
-            om[i] -= inv_inertia[i] * drn * cni
-            vx[j] += mj * drn * nx
-            vy[j] += mj * drn * ny
-            om[j] += inv_inertia[j] * drn * cnj
-            d2 = (wnn * drn) ** 2
-            sum_d += d2
-            r2 = (wnn * rn1) ** 2
-            sum_r += r2
-            if norm == 1:
-                sum_abs_r += math.sqrt(r2)
-                max_d = max(max_d, d2)
-        for k in range(n_g, n_c if wall_friction else n_g):
-            i = c_i[k]
-            w = -1 - c_j[k]
-            nx = c_nx[k]
-            ny = c_ny[k]
-            cni = c_cni[k]
-            cti = c_cti[k]
-            dvx = wall_vx[w] - vx[i]
-            dvy = wall_vy[w] - vy[i]
-            un = dvx * nx + dvy * ny - om[i] * cni
-            ut = -dvx * ny + dvy * nx - om[i] * cti
-            wnn = c_wnn[k]
-            wtt = c_wtt[k]
-            wnt = c_wnt[k]
-            rn0 = rn[k]
-            rt0 = rt[k]
-            bn = un - wnn * rn0 - wnt * rt0 + c_bias[k]
-            bt = ut - wnt * rn0 - wtt * rt0
-            if coupled:
-                rn1, rt1 = local_solve(wnn, wtt, wnt, bn, bt, c_mu[k])
-            else:
-                rn1 = max(0.0, -bn / wnn)
-                lim = c_mu[k] * rn1
-                rt1 = min(max(-bt / wtt, -lim), lim)
-            if relax != 1.0:
-                rn1 = max(0.0, rn0 + relax * (rn1 - rn0))
-                lim = c_mu[k] * rn1
-                rt1 = min(max(rt0 + relax * (rt1 - rt0), -lim), lim)
-            drn = rn1 - rn0
-            drt = rt1 - rt0
-            rn[k] = rn1
-            rt[k] = rt1
-            px = drn * nx - drt * ny
-            py = drn * ny + drt * nx
-            mi = inv_mass[i]
-            vx[i] -= mi * px
-            vy[i] -= mi * py
-            om[i] -= inv_inertia[i] * (drn * cni + drt * cti)
-            ds = wall_inv_mass[w] * (px * wall_nx[w] + py * wall_ny[w])
-            wall_vx[w] += ds * wall_nx[w]
-            wall_vy[w] += ds * wall_ny[w]
-            a = wnn * drn
-            b = wtt * drt
-            d2 = a * a + b * b
-            sum_d += d2
-            a = wnn * rn1
-            b = wtt * rt1
-            r2 = a * a + b * b
-            sum_r += r2
-            if norm == 1:
-                sum_abs_r += math.sqrt(r2)
-                max_d = max(max_d, d2)
-        for k in range(n_c if wall_friction else n_g, n_c):
-            i = c_i[k]
-            w = -1 - c_j[k]
-            nx = c_nx[k]
-            ny = c_ny[k]
-            cni = c_cni[k]
-            un = (wall_vx[w] - vx[i]) * nx + (wall_vy[w] - vy[i]) * ny - om[i] * cni
-            wnn = c_wnn[k]
-            rn0 = rn[k]
-            rn1 = max(0.0, rn0 + relax * ((wnn * rn0 - un - c_bias[k]) / wnn - rn0))
-            drn = rn1 - rn0
-            rn[k] = rn1
-            mi = inv_mass[i]
-            vx[i] -= mi * drn * nx
-            vy[i] -= mi * drn * ny
-            om[i] -= inv_inertia[i] * drn * cni
-            ds = wall_inv_mass[w] * drn * (nx * wall_nx[w] + ny * wall_ny[w])
-            wall_vx[w] += ds * wall_nx[w]
-            wall_vy[w] += ds * wall_ny[w]
-            d2 = (wnn * drn) ** 2
-            sum_d += d2
-            r2 = (wnn * rn1) ** 2
-            sum_r += r2
-            if norm == 1:
-                sum_abs_r += math.sqrt(r2)
-                max_d = max(max_d, d2)
-        if sum_r <= 0.0:
-            res = 0.0
-            converged = True
-            break
-        if norm == 0:
-            res = math.sqrt(sum_d / sum_r)
-        else:
-            res = math.sqrt(max_d) * n_c / sum_abs_r
-        if res < tol:
-            converged = True
-            break
-    return it, res, converged
+        _sweep_segment_pair(
+            p, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt,
+            c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, wall_vx, wall_vy,
+            wall_nx, wall_ny, wall_inv_mass, norm, coupled, grain_friction, wall_friction,
+            relax, sums,
+        )  # fmt: skip
+        gen = sync.barrier(state, gen)
+        if p == 0:
+            _sweep_segment_pair(
+                2, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt,
+                c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, wall_vx,
+                wall_vy, wall_nx, wall_ny, wall_inv_mass, norm, coupled, grain_friction,
+                wall_friction, relax, sums,
+            )  # fmt: skip
+            res, stop = _residual(sums, n_c, norm)
+            ok = stop or res < tol
+            out[0] = it
+            out[1] = res
+            out[2] = 1.0 if ok else 0.0
+            if ok or it >= max_iter:
+                sync.atomic_add(state, _STOP, 1)
+        gen = sync.barrier(state, gen)
+        if sync.atomic_load(state, _STOP) > 0:
+            return
+
+
+@njit(cache=True, fastmath=True, error_model="numpy", parallel=True)
+def nlgs_threads(
+    bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
+    c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
+    wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
+    tol, max_iter, norm, coupled, grain_friction, wall_friction, relax,
+):  # fmt: skip
+    """:func:`nlgs` with parts 0 and 1 swept at the same time on two threads; same result.
+
+    Parts 0 and 1 share no body and no moving wall (:func:`sweep_order`), so
+    sweeping them at the same time or one after the other gives the same
+    numbers; the serial points and the norm follow on thread 0 between two
+    spin barriers (:mod:`cdsim.sync`). The threads are launched once per call
+    (a numba parallel region per sweep would cost more than it saves).
+    Needs two threads (numba.get_num_threads() >= 2) to gain anything; with
+    one it still returns the right answer after a short wait.
+    """
+    out = np.empty(3)
+    out[0] = 0.0
+    out[1] = 0.0
+    out[2] = 1.0
+    if bounds[6] == 0:
+        return 0, 0.0, True
+    state = np.empty(32, np.int64)
+    for a in range(32):
+        state[a] = 0
+    sums = np.empty((3, 8))  # rows 64 bytes apart: the two threads write their own
+    for p in prange(2):
+        _nlgs_worker(
+            p, state, out, sums, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj,
+            c_wnn, c_wtt, c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
+            wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass, tol, max_iter, norm, coupled,
+            grain_friction, wall_friction, relax,
+        )  # fmt: skip
+    return int(out[0]), out[1], out[2] > 0.0

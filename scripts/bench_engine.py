@@ -9,14 +9,25 @@ for `--compaction` seconds of simulated time, then biaxial compression (top wall
     python scripts/bench_engine.py                       # 1000 disks
     python scripts/bench_engine.py --shape polygon       # 1000 pentagons
     python scripts/bench_engine.py --n 10000 --compaction 0.2 --biaxial 50
+    python scripts/bench_engine.py --threads 1           # one thread only
 
-Prints one line per phase and appends them to bench-results/engine.csv.
+With `--threads 1,2` (the default) each phase is run from the same state once
+per thread count, interleaved in chunks of `--chunk` steps: the two runs do
+exactly the same work (the numbers do not depend on the thread count, which
+is asserted on the iteration counts), so the ratio of their times is measured
+under the same machine load even on a shared, noisy machine. The compaction
+state each biaxial phase starts from is the one-thread run's (identical).
+
+Prints one line per phase and thread count and appends them to
+bench-results/engine.csv.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
+import dataclasses
 import os
 import platform
 import time
@@ -61,15 +72,34 @@ def build(shape: str, n: int, dt: float, tol: float, seed: int, relaxation: floa
     return model, data, wall_mass
 
 
-def phase(model, data, steps: int, sigma0: float):
-    its, ncs, times = [], [], []
-    for _ in range(steps):
-        set_box_forces(model, data, sigma0)
-        t0 = time.perf_counter()
-        step(model, data)
-        times.append(time.perf_counter() - t0)
-        its.append(data.iterations)
-        ncs.append(data.contacts.count)
+def phase(model, data, steps: int, sigma0: float, threads=(1,), chunk: int = 10):
+    """Run `steps` steps once per thread count, interleaved by chunks; one result dict each.
+
+    Returns ({threads: result}, the first run's final data).
+    """
+    runs = {t: (dataclasses.replace(model, threads=t), copy.deepcopy(data)) for t in threads}
+    rec = {t: ([], [], []) for t in threads}
+    done = 0
+    while done < steps:
+        n = min(chunk, steps - done)
+        for t, (m, d) in runs.items():
+            its, ncs, times = rec[t]
+            for _ in range(n):
+                set_box_forces(m, d, sigma0)
+                t0 = time.perf_counter()
+                step(m, d)
+                times.append(time.perf_counter() - t0)
+                its.append(d.iterations)
+                ncs.append(d.contacts.count)
+        done += n
+    first = rec[threads[0]]
+    for t in threads[1:]:
+        if rec[t][0] != first[0] or rec[t][1] != first[1]:
+            raise SystemExit(f"threads={t} did different work than threads={threads[0]}")
+    return {t: _summary(*rec[t]) for t in threads}, runs[threads[0]][1]
+
+
+def _summary(its, ncs, times):
     its, ncs, times = np.array(its), np.array(ncs), np.array(times)
     updates = float(np.sum(its * ncs))
     return {
@@ -92,8 +122,11 @@ def main() -> None:
     ap.add_argument("--biaxial", type=int, default=300, help="steps")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--relaxation", type=float, default=1.0, help="NLGS relaxation omega")
+    ap.add_argument("--threads", default="1,2", help="comma-separated thread counts (1, 2)")
+    ap.add_argument("--chunk", type=int, default=10, help="steps per interleaved chunk")
     ap.add_argument("--out", default="bench-results/engine.csv")
     a = ap.parse_args()
+    threads = tuple(int(t) for t in a.threads.split(","))
     model, data, wall_mass = build(a.shape, a.n, a.dt, a.tol, a.seed, a.relaxation)
     # compile outside the timings
     m_iso = stage_model(model, "isotropic", wall_mass, 1)
@@ -101,36 +134,42 @@ def main() -> None:
     step(m_iso, data)
     rows = []
     n_iso = int(round(a.compaction / a.dt))
-    r = phase(m_iso, data, n_iso, 1e4)
-    rows.append(("isotropic", n_iso, r))
+    res, data = phase(m_iso, data, n_iso, 1e4, threads, a.chunk)
+    rows += [("isotropic", n_iso, t, r) for t, r in res.items()]
     m_bi = stage_model(model, "biaxial", wall_mass)
     start_stage(m_bi, data, "biaxial", StageState(), 0.01)
-    r = phase(m_bi, data, a.biaxial, 1e4)
-    rows.append(("biaxial", a.biaxial, r))
+    res, data = phase(m_bi, data, a.biaxial, 1e4, threads, a.chunk)
+    rows += [("biaxial", a.biaxial, t, r) for t, r in res.items()]
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    header = ["shape", "n", "dt", "tol", "relaxation", "phase", "steps", "ms_per_step_mean",
+              "ms_per_step_median", "iterations_mean", "contacts_mean", "updates_per_s",
+              "ns_per_update", "lmgc90_ms", "speedup", "host", "threads"]  # fmt: skip
+    if os.path.exists(a.out):
+        with open(a.out, newline="") as f:
+            if next(csv.reader(f), None) != header:  # an older layout: keep it aside
+                os.replace(a.out, a.out + ".old")
     new = not os.path.exists(a.out)
+    base = {ph: r["ms_per_step_mean"] for ph, _, t, r in rows if t == threads[0]}
     with open(a.out, "a", newline="") as f:
         w = csv.writer(f)
         if new:
-            w.writerow(["shape", "n", "dt", "tol", "relaxation", "phase", "steps",
-                        "ms_per_step_mean",
-                        "ms_per_step_median", "iterations_mean", "contacts_mean",
-                        "updates_per_s", "ns_per_update", "lmgc90_ms", "speedup",
-                        "host"])  # fmt: skip
-        for ph, steps, r in rows:
+            w.writerow(header)
+        for ph, steps, t, r in rows:
             ref = LMGC90.get((a.shape, ph)) if a.n == 1000 else None
             speed = ref[0] / r["ms_per_step_mean"] if ref else float("nan")
+            vs = base[ph] / r["ms_per_step_mean"]
             print(
-                f"{a.shape:7s} n={a.n:6d} w={a.relaxation:.2f} {ph:9s} steps={steps:5d} "
+                f"{a.shape:7s} n={a.n:6d} w={a.relaxation:.2f} {ph:9s} steps={steps:5d} t={t} "
                 f"{r['ms_per_step_mean']:8.2f} ms/step (median {r['ms_per_step_median']:.2f}) "
                 f"it={r['iterations_mean']:7.1f} contacts={r['contacts_mean']:8.1f} "
                 f"{r['updates_per_s']:.3e} updates/s ({r['ns_per_update']:.1f} ns)"
                 + (f"  LMGC90 {ref[0]:.0f} ms, {ref[1]} it -> x{speed:.2f}" if ref else "")
+                + (f"  ({vs:.2f}x threads={threads[0]})" if t != threads[0] else "")
             )
             w.writerow([a.shape, a.n, a.dt, a.tol, a.relaxation, ph, steps, r["ms_per_step_mean"],
                         r["ms_per_step_median"], r["iterations_mean"], r["contacts_mean"],
                         r["updates_per_s"], r["ns_per_update"], ref[0] if ref else "",
-                        speed, platform.node()])  # fmt: skip
+                        speed, platform.node(), t])  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -68,7 +68,7 @@ def sweep_cost(model, data, sweeps: int, coupled: bool, grain_friction: bool, mu
         rn = np.zeros_like(w.rn)
         rt = np.zeros_like(w.rt)
         solver.nlgs(
-            nc, w.n_g, w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt,
+            w.bounds, w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt,
             w.bias, mu, rn, rt, *v, model.body_inv_mass, model.body_inv_inertia, *wv,
             model.wall_nx, model.wall_ny, model.wall_inv_mass, 0.0, sweeps, 0, coupled,
             grain_friction, False,

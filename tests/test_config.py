@@ -262,6 +262,10 @@ def test_frozen_tuples_and_hash(tmp_path: Path) -> None:
     other.write_text("# another comment\n" + CONTRACT_EXAMPLE)
     assert config_hash(load_config(other)) == digest
     assert config_hash(parse_config(_mutated("bodies", "seed", 2))) != digest
+    # the thread count changes how the sweep runs, not its numbers: a resume may change it
+    one = parse_config(_mutated("bodies", "solver.threads", 1))
+    assert one.solver.threads == 1 and config.solver.threads == 2
+    assert config_hash(one) == digest
 
 
 def test_float_without_dot_and_yaml_quirks(tmp_path: Path) -> None:
@@ -445,6 +449,8 @@ BAD = [
     ("bodies", "bodies[1].position", [0.1, 0.009], "bodies[1]", ["polygon overlaps wall 'floor'"]),
     ("bodies", "bodies[1].angle", -math.pi / 2, "bodies[1]", ["polygon overlaps wall 'floor'"]),
     ("bodies", "walls[0].normal", [0, -1], "bodies[0]", ["overlaps wall 'floor'"]),
+    ("sample", "solver.threads", 3, "solver.threads", ["must be an integer", "got 3"]),
+    ("sample", "solver.threads", 0, "solver.threads", ["must be an integer", "got 0"]),
     # generated samples
     ("sample", "sample.size_classes[2].fraction", 0.06, "sample.size_classes",
      ["fractions (by number) must sum to 1 within 1e-06, got 0.9"]),

@@ -1,0 +1,160 @@
+"""The two-part sweep: parts share no body, and two threads give one thread's numbers."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+
+import numba
+import numpy as np
+import pytest
+from scenes import disk_box
+
+from cdsim import simulate, solver, sync
+from cdsim.model import WALL_FORCE, make_data, make_model
+from cdsim.simulate import PARALLEL_MIN_POINTS, step
+
+
+def _dense_box(side=30, seed=4, top_force=0.0):
+    """side x side disks on a square lattice, nearly touching, in a box, with random velocities.
+
+    top_force > 0: the top wall is driven by that force (N) instead of fixed.
+    """
+    rng = np.random.default_rng(seed)
+    n = side * side
+    pitch = 0.02
+    gx, gy = np.meshgrid(np.arange(side), np.arange(side))
+    length = side * pitch
+    model = make_model(
+        shape=np.zeros(n), sides=np.zeros(n), diameter=pitch * rng.uniform(0.985, 1.0, n),
+        density=2600.0, wall_name=("bottom", "top", "left", "right"),
+        wall_normal=[[0, 1], [0, -1], [1, 0], [-1, 0]], mu_grain=0.4, mu_wall=0.4, tolerance=1e-6,
+        wall_mode=[0, WALL_FORCE if top_force else 0, 0, 0], wall_mass=[0, 5.0, 0, 0],
+    )  # fmt: skip
+    data = make_data(
+        model, x=(gx.ravel() + 0.5) * pitch, y=(gy.ravel() + 0.5) * pitch,
+        vx=rng.normal(size=n) * 0.05, vy=rng.normal(size=n) * 0.05,
+        wall_point=[[0, 0], [0, length], [0, 0], [length, 0]], wall_force=[0, top_force, 0, 0],
+    )  # fmt: skip
+    for _ in range(5):
+        step(model, data)
+    return model, data
+
+
+def _prepared(model, data):
+    d = copy.deepcopy(data)
+    simulate.predict(model, d)
+    simulate.detect(model, d)
+    simulate.prepare(model, d)
+    simulate.free_velocity(model, d)
+    return d
+
+
+def test_parts_share_no_body_and_every_point_is_swept_once():
+    model, data = _dense_box()
+    d = _prepared(model, data)
+    w = d.scratch
+    nc = d.contacts.count
+    b = w.bounds
+    assert nc >= PARALLEL_MIN_POINTS
+    assert sorted(w.order[:nc]) == list(range(nc))  # a permutation: each point once
+    assert b[0] == 0 and b[6] == nc and np.all(np.diff(b) >= 0)
+    part = w.body_part
+    # the split is balanced by body count
+    assert abs(int(np.sum(part == 0)) - int(np.sum(part == 1))) <= 1
+    i, j = w.i[:nc], w.j[:nc]
+    for p in (0, 1):
+        g = slice(b[2 * p], b[2 * p + 1])
+        assert np.all(j[g] >= 0) and np.all(part[i[g]] == p) and np.all(part[j[g]] == p)
+        wl = slice(b[2 * p + 1], b[2 * p + 2])
+        assert np.all(j[wl] < 0) and np.all(part[i[wl]] == p)
+        assert np.all(model.wall_inv_mass[-1 - j[wl]] == 0.0)  # no moving wall in a part
+    cut = slice(b[4], b[5])
+    assert np.all(j[cut] >= 0) and np.all(part[i[cut]] != part[j[cut]])
+    assert np.all(j[b[5] : b[6]] < 0)
+    # both parts hold real work, the serial remainder is small
+    assert b[1] - b[0] > 0.3 * nc and b[3] - b[2] > 0.3 * nc
+    assert b[5] - b[4] < 0.15 * nc
+
+
+def test_force_driven_wall_points_are_swept_serially():
+    model, data = _dense_box(top_force=100.0)
+    d = _prepared(model, data)
+    w, b, nc = d.scratch, d.scratch.bounds, d.contacts.count
+    moving = model.wall_inv_mass[-1 - w.j[:nc][w.j[:nc] < 0]] > 0.0
+    assert moving.any()
+    j = w.j[:nc]
+    for p in (0, 1):
+        wl = slice(b[2 * p + 1], b[2 * p + 2])
+        assert np.all(model.wall_inv_mass[-1 - j[wl]] == 0.0)
+    assert np.all(model.wall_inv_mass[-1 - j[b[5] : b[6]]] > 0.0)
+
+
+def _kernel_args(model, d):
+    w = d.scratch
+    v = (d.body_vx.copy(), d.body_vy.copy(), d.body_omega.copy())
+    wv = (d.wall_vx.copy(), d.wall_vy.copy())
+    rn = np.zeros_like(w.rn)
+    rt = np.zeros_like(w.rt)
+    return (w.bounds, w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt,
+            w.bias, w.mu, rn, rt, *v, model.body_inv_mass, model.body_inv_inertia, *wv,
+            model.wall_nx, model.wall_ny, model.wall_inv_mass)  # fmt: skip
+
+
+@pytest.mark.skipif(not sync.SUPPORTED, reason="the threaded sweep needs x86-64 Linux")
+@pytest.mark.parametrize("coupled", [False, True])
+def test_threaded_kernel_gives_the_serial_numbers(coupled):
+    model, data = _dense_box()
+    d = _prepared(model, data)
+    a = _kernel_args(model, d)
+    b = _kernel_args(model, d)
+    opts = (1e-9, 300, 0, coupled, True, True, 1.0)
+    r_serial = solver.nlgs(*a, *opts)
+    r_threads = solver.nlgs_threads(*b, *opts)
+    assert r_serial == r_threads
+    assert r_serial[0] > 10  # real sweeps, not an immediate exit
+    for x, y in zip(a[14:19], b[14:19]):  # rn, rt, vx, vy, om
+        assert np.array_equal(x, y)
+    assert np.array_equal(a[21], b[21]) and np.array_equal(a[22], b[22])  # wall velocities
+
+
+@pytest.mark.skipif(not sync.SUPPORTED, reason="the threaded sweep needs x86-64 Linux")
+def test_threaded_kernel_with_one_thread_falls_back_to_the_same_numbers():
+    model, data = _dense_box()
+    d = _prepared(model, data)
+    a = _kernel_args(model, d)
+    b = _kernel_args(model, d)
+    opts = (1e-6, 100, 0, False, True, True, 1.0)
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        r_one = solver.nlgs_threads(*a, *opts)
+    finally:
+        numba.set_num_threads(before)
+    assert r_one == solver.nlgs(*b, *opts)
+    assert np.array_equal(a[14], b[14]) and np.array_equal(a[16], b[16])
+
+
+def test_one_or_two_threads_give_the_same_trajectory():
+    runs = []
+    for threads in (1, 2):
+        model, data = _dense_box(top_force=100.0)
+        model = dataclasses.replace(model, threads=threads)
+        used = False
+        for _ in range(40):
+            step(model, data)
+            used |= simulate.use_threads(model, data.scratch.bounds)
+        assert used == (threads == 2 and sync.SUPPORTED and numba.get_num_threads() >= 2)
+        runs.append((data.body_x.copy(), data.body_y.copy(), data.body_omega.copy(),
+                     data.wall_px.copy(), data.wall_py.copy(), data.contact_rn.copy()))  # fmt: skip
+    for x, y in zip(*runs):
+        assert np.array_equal(x, y)
+
+
+def test_small_scenes_are_not_split():
+    model, data = disk_box(n=30, seed=1)
+    d = _prepared(model, data)
+    b = d.scratch.bounds
+    assert d.contacts.count < PARALLEL_MIN_POINTS
+    assert b[2] == b[3] == b[4] == b[5]  # part 1 and the cut are empty
+    assert not simulate.use_threads(model, b)
