@@ -202,11 +202,18 @@ def detect(model: Model, data: Data) -> int:
 
 
 SWEEP_TILE = 2048  # points per colouring tile (PERFORMANCE-NOTES)
-PARALLEL_MIN_POINTS = 256  # fewer contact points: one part, no thread launch per sweep
+PARALLEL_MIN_POINTS = 256  # fewer contact points: one part, no threads
+PART_GAP = 8  # empty body slots between the two parts' velocities (64 bytes: no false sharing)
 
 
 class _Work:
-    """Per-contact solver scratch arrays in sweep order, reused between steps."""
+    """Solver scratch arrays, reused between steps.
+
+    Per contact point, in sweep order: i, j (sweep-local body numbers), arms,
+    Delassus blocks, bias, mu, rn, rt. Per sweep-local body slot
+    (solver.local_numbering): vx, vy, om, inv_mass, inv_inertia, gathered
+    from the bodies before the solve and scattered back after it.
+    """
 
     float_names = ("nx", "ny", "cni", "cti", "cnj", "ctj", "wnn", "wtt", "wnt", "bias", "mu",
                    "rn", "rt")  # fmt: skip
@@ -216,6 +223,9 @@ class _Work:
         self.capacity = -1
         self.bounds = np.zeros(7, np.int64)  # the six sweep segments (solver.sweep_order)
         self.body_part = np.zeros(0, np.int64)
+        self.local = np.zeros(0, np.int64)  # body -> sweep-local slot
+        self.slot_body = np.zeros(0, np.int64)  # sweep-local slot -> body (-1: gap)
+        self.n_local = 0
 
     def ensure(self, n: int) -> None:
         if n > self.capacity:
@@ -236,20 +246,49 @@ def prepare(model: Model, data: Data) -> None:
         data.scratch = _Work()
     work = data.scratch
     work.ensure(nc)
-    if work.body_part.size != model.n_bodies:
-        work.body_part = np.zeros(model.n_bodies, np.int64)
-    solver.split_bodies(model.n_bodies, data.body_x, data.body_y, PARALLEL_MIN_POINTS, nc,
-                        work.body_part)  # fmt: skip
+    nb = model.n_bodies
+    if work.body_part.size != nb:
+        work.body_part = np.zeros(nb, np.int64)
+        work.local = np.zeros(nb, np.int64)
+        work.slot_body = np.zeros(nb + PART_GAP, np.int64)
+    n_parts = solver.split_bodies(nb, data.body_x, data.body_y, PARALLEL_MIN_POINTS, nc,
+                                  work.body_part)  # fmt: skip
+    work.n_local = solver.local_numbering(nb, work.body_part, n_parts, PART_GAP, work.local,
+                                          work.slot_body)  # fmt: skip
     solver.sweep_order(nc, buf.i, buf.j, work.body_part, model.wall_inv_mass > 0.0,
                        model.n_bodies, SWEEP_TILE, work.order, work.bounds)  # fmt: skip
     solver.prepare(
         nc, work.order, buf.i, buf.j, buf.x, buf.y, buf.nx, buf.ny, buf.gap,
         data.body_x, data.body_y, model.body_inv_mass, model.body_inv_inertia,
         model.wall_nx, model.wall_ny, model.wall_inv_mass, model.mu_grain, model.mu_wall,
-        1.0 / (model.theta * model.dt),
+        1.0 / (model.theta * model.dt), work.local,
         work.i, work.j, work.nx, work.ny, work.cni, work.cti, work.cnj, work.ctj, work.wnn,
         work.wtt, work.wnt, work.bias, work.mu,
     )  # fmt: skip
+
+
+def _gather_bodies(model: Model, data: Data, work: _Work) -> tuple[np.ndarray, ...]:
+    """(vx, vy, om, inv_mass, inv_inertia) in sweep-local slots (the gap slots are inert)."""
+    body = work.slot_body[: work.n_local]
+    live = body >= 0
+    out = []
+    for src in (data.body_vx, data.body_vy, data.body_omega):
+        a = np.zeros(work.n_local)
+        a[live] = src[body[live]]
+        out.append(a)
+    for src in (model.body_inv_mass, model.body_inv_inertia):
+        a = np.zeros(work.n_local)
+        a[live] = src[body[live]]
+        out.append(a)
+    return tuple(out)
+
+
+def _scatter_bodies(data: Data, work: _Work, local: tuple[np.ndarray, ...]) -> None:
+    """Velocities of the sweep-local slots back to the bodies."""
+    slot = work.local
+    data.body_vx[:] = local[0][slot]
+    data.body_vy[:] = local[1][slot]
+    data.body_omega[:] = local[2][slot]
 
 
 def use_threads(model: Model, bounds: np.ndarray) -> bool:
@@ -279,8 +318,7 @@ def solve(model: Model, data: Data) -> None:
     solver.warm_start(key[order], nc, data.contact_key[prev], data.contact_rn[prev],
                       data.contact_rt[prev], work.rn, work.rt)  # fmt: skip
     args_c = (nc, work.i, work.j, work.nx, work.ny, work.cni, work.cti, work.cnj, work.ctj)
-    args_v = (data.body_vx, data.body_vy, data.body_omega, model.body_inv_mass,
-              model.body_inv_inertia)  # fmt: skip
+    args_v = _gather_bodies(model, data, work)
     args_w = (data.wall_vx, data.wall_vy, model.wall_nx, model.wall_ny, model.wall_inv_mass)
     solver.apply_impulses(*args_c, work.rn, work.rt, *args_v, *args_w)
     kernel = solver.nlgs_threads if use_threads(model, work.bounds) else solver.nlgs
@@ -289,6 +327,7 @@ def solve(model: Model, data: Data) -> None:
         work.rt, *args_v, *args_w, model.tolerance, model.max_iterations, model.norm,
         model.has_polygons, model.mu_grain > 0.0, model.mu_wall > 0.0, model.relaxation,
     )  # fmt: skip
+    _scatter_bodies(data, work, args_v)
     data.iterations = int(it)
     data.residual = float(res)
     data.converged = bool(ok)

@@ -104,7 +104,7 @@ def local_solve(wnn, wtt, wnt, bn, bt, mu):
 def prepare(
     n_c, order, c_i, c_j, c_x, c_y, c_nx, c_ny, c_gap,
     body_x, body_y, inv_mass, inv_inertia,
-    wall_nx, wall_ny, wall_inv_mass, mu_grain, mu_wall, gap_scale,
+    wall_nx, wall_ny, wall_inv_mass, mu_grain, mu_wall, gap_scale, local,
     out_i, out_j, out_nx, out_ny, out_cni, out_cti, out_cnj, out_ctj, out_wnn, out_wtt,
     out_wnt, out_bias, out_mu,
 ):  # fmt: skip
@@ -112,6 +112,8 @@ def prepare(
 
     Output slot q holds point order[q] (the sweep order, hot data apart from
     the detection buffer). gap_scale = 1/(theta h): out_bias = max(0, g_m) * gap_scale.
+    out_i/out_j are sweep-local body numbers local[i] (:func:`local_numbering`);
+    a wall stays j = -1 - wall.
     """
     for q in range(n_c):
         k = order[q]
@@ -152,8 +154,8 @@ def prepare(
             wtt += m * dt * dt
             wnt += m * dn * dt
             out_mu[q] = mu_wall
-        out_i[q] = i
-        out_j[q] = j
+        out_i[q] = local[i]
+        out_j[q] = local[j] if j >= 0 else j
         out_nx[q] = nx
         out_ny[q] = ny
         out_cni[q] = cni
@@ -238,6 +240,43 @@ def split_bodies(n_bodies, body_x, body_y, min_points, n_points, out_part):
     for r in range(n_bodies):
         out_part[rank[r]] = 0 if r < half else 1
     return 2
+
+
+@njit(cache=True)
+def local_numbering(n_bodies, body_part, n_parts, pad, out_local, out_body):
+    """Sweep-local body numbers: part 0's bodies, `pad` empty slots, then part 1's.
+
+    out_local (n_bodies,) gets each body's local number, out_body (n_bodies
+    + pad,) the body of each local slot (-1 in the gap); returns the number of
+    local slots. The gap keeps the two parts' velocities on different cache
+    lines (pad = 8 float64 = 64 bytes): bodies of the two threads sharing a
+    line would make every write near the cut a transfer between the cores
+    (false sharing; measured to undo most of the two-thread gain). With one
+    part the numbering is the identity. Bodies keep their relative order.
+    """
+    if n_parts < 2:
+        for b in range(n_bodies):
+            out_local[b] = b
+            out_body[b] = b
+        return n_bodies
+    n0 = 0
+    for b in range(n_bodies):
+        if body_part[b] == 0:
+            n0 += 1
+    q0 = 0
+    q1 = n0 + pad
+    for b in range(n_bodies):
+        if body_part[b] == 0:
+            out_local[b] = q0
+            q0 += 1
+        else:
+            out_local[b] = q1
+            q1 += 1
+    for q in range(n_bodies + pad):
+        out_body[q] = -1
+    for b in range(n_bodies):
+        out_body[out_local[b]] = b
+    return n_bodies + pad
 
 
 @njit(cache=True)

@@ -61,17 +61,17 @@ def sweep_cost(model, data, sweeps: int, coupled: bool, grain_friction: bool, mu
     w = d.scratch
     nc = d.contacts.count
     mu = np.zeros_like(w.mu) if mu_zero else w.mu
+    inv = simulate._gather_bodies(model, d, w)[3:]  # 1/m, 1/I in sweep-local body slots
 
     def run():
-        v = (d.body_vx.copy(), d.body_vy.copy(), d.body_omega.copy())
+        v = simulate._gather_bodies(model, d, w)[:3]  # velocities in sweep-local body slots
         wv = (d.wall_vx.copy(), d.wall_vy.copy())
         rn = np.zeros_like(w.rn)
         rt = np.zeros_like(w.rt)
         solver.nlgs(
             w.bounds, w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt,
-            w.bias, mu, rn, rt, *v, model.body_inv_mass, model.body_inv_inertia, *wv,
-            model.wall_nx, model.wall_ny, model.wall_inv_mass, 0.0, sweeps, 0, coupled,
-            grain_friction, False,
+            w.bias, mu, rn, rt, *v, *inv, *wv, model.wall_nx, model.wall_ny,
+            model.wall_inv_mass, 0.0, sweeps, 0, coupled, grain_friction, False, 1.0,
         )  # fmt: skip
 
     run()

@@ -62,7 +62,11 @@ def test_parts_share_no_body_and_every_point_is_swept_once():
     part = w.body_part
     # the split is balanced by body count
     assert abs(int(np.sum(part == 0)) - int(np.sum(part == 1))) <= 1
-    i, j = w.i[:nc], w.j[:nc]
+    # sweep-local numbers back to bodies; the parts' slots are a gap apart
+    assert np.all(w.local[part == 1] >= w.local[part == 0].max() + 1 + simulate.PART_GAP)
+    i = w.slot_body[w.i[:nc]]
+    j = np.where(w.j[:nc] >= 0, w.slot_body[np.maximum(w.j[:nc], 0)], w.j[:nc])
+    assert np.all(i >= 0) and np.all(w.local[i] == w.i[:nc])
     for p in (0, 1):
         g = slice(b[2 * p], b[2 * p + 1])
         assert np.all(j[g] >= 0) and np.all(part[i[g]] == p) and np.all(part[j[g]] == p)
@@ -92,13 +96,13 @@ def test_force_driven_wall_points_are_swept_serially():
 
 def _kernel_args(model, d):
     w = d.scratch
-    v = (d.body_vx.copy(), d.body_vy.copy(), d.body_omega.copy())
+    v = simulate._gather_bodies(model, d, w)  # sweep-local copies: vx, vy, om, 1/m, 1/I
     wv = (d.wall_vx.copy(), d.wall_vy.copy())
     rn = np.zeros_like(w.rn)
     rt = np.zeros_like(w.rt)
     return (w.bounds, w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt,
-            w.bias, w.mu, rn, rt, *v, model.body_inv_mass, model.body_inv_inertia, *wv,
-            model.wall_nx, model.wall_ny, model.wall_inv_mass)  # fmt: skip
+            w.bias, w.mu, rn, rt, *v, *wv, model.wall_nx, model.wall_ny,
+            model.wall_inv_mass)  # fmt: skip
 
 
 @pytest.mark.skipif(not sync.SUPPORTED, reason="the threaded sweep needs x86-64 Linux")
