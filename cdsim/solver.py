@@ -566,29 +566,33 @@ def _wall_points(
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
-def _sweep_segment_pair(
-    p, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
-    c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
+def _sweep_segment(
+    seg, reset, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt,
+    c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
     wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
     norm, coupled, grain_friction, wall_friction, relax, sums,
 ):  # fmt: skip
-    """Sweep part p (0, 1, or 2 = the serial points): its grain segment, then its wall segment.
+    """Sweep segment seg of :func:`sweep_order` (even: grain-grain, odd: grain-wall points).
 
-    Segments 2p (grain-grain) and 2p + 1 (grain-wall) of :func:`sweep_order`;
-    the norm terms go to sums[p, :4].
+    Its norm terms go to row seg // 2 of sums (rows 0, 1: the parts, 2: the
+    serial points), cleared first when reset.
     """
-    for b in range(4):
-        sums[p, b] = 0.0
-    _grain_points(
-        bounds[2 * p], bounds[2 * p + 1], c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj,
-        c_wnn, c_wtt, c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, norm,
-        coupled, grain_friction, relax, sums[p],
-    )  # fmt: skip
-    _wall_points(
-        bounds[2 * p + 1], bounds[2 * p + 2], c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_wnn, c_wtt,
-        c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, wall_vx, wall_vy,
-        wall_nx, wall_ny, wall_inv_mass, norm, coupled, wall_friction, relax, sums[p],
-    )  # fmt: skip
+    row = seg // 2
+    if reset:
+        for b in range(4):
+            sums[row, b] = 0.0
+    if seg % 2 == 0:
+        _grain_points(
+            bounds[seg], bounds[seg + 1], c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj,
+            c_wnn, c_wtt, c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
+            norm, coupled, grain_friction, relax, sums[row],
+        )  # fmt: skip
+    else:
+        _wall_points(
+            bounds[seg], bounds[seg + 1], c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_wnn, c_wtt,
+            c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, wall_vx, wall_vy,
+            wall_nx, wall_ny, wall_inv_mass, norm, coupled, wall_friction, relax, sums[row],
+        )  # fmt: skip
 
 
 @njit(cache=True)
@@ -616,18 +620,19 @@ def _nlgs_serial(
     wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
     tol, max_iter, norm, coupled, grain_friction, wall_friction, relax, sums,
 ):  # fmt: skip
-    """The sweeps of :func:`nlgs` on one thread: part 0, part 1, then the serial points."""
+    """The sweeps of :func:`nlgs` on one thread: the serial points, part 0, part 1."""
     n_c = bounds[6]
     it = 0
     res = 0.0
     while it < max_iter:
         it += 1
-        for p in range(3):
-            _sweep_segment_pair(
-                p, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt,
-                c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, wall_vx,
-                wall_vy, wall_nx, wall_ny, wall_inv_mass, norm, coupled, grain_friction,
-                wall_friction, relax, sums,
+        # the serial points (across the cut, on moving walls), then part 0 and part 1
+        for seg, reset in ((4, True), (5, False), (0, True), (1, False), (2, True), (3, False)):
+            _sweep_segment(
+                seg, reset, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn,
+                c_wtt, c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
+                wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass, norm, coupled,
+                grain_friction, wall_friction, relax, sums,
             )  # fmt: skip
         res, stop = _residual(sums, n_c, norm)
         if stop or res < tol:
@@ -645,9 +650,13 @@ def nlgs(
     """Gauss-Seidel sweeps until convergence; velocities are updated after every local solve.
 
     bounds (7,): the six segments of :func:`sweep_order`. Each sweep solves
-    part 0 (segments 0-1), part 1 (segments 2-3), then the points across the
-    cut and on imposed-force walls (segments 4-5). :func:`nlgs_threads` runs
-    the same sweeps with parts 0 and 1 on two threads and gives the same numbers.
+    the serial points (segment 4 across the cut, segment 5 on imposed-force
+    walls), then part 0 (segments 0-1) and part 1 (segments 2-3).
+    :func:`nlgs_threads` runs the same sweeps with parts 0 and 1 on two
+    threads and gives the same numbers. Why this order: over 300 steps of the
+    1000-disk benchmark state it needs 980 sweeps a step (no split: 981;
+    the serial points last: 1060 over 100 steps); orders differing by 2-3 %
+    are within the spread of these chaotic runs.
 
     relax: relaxation factor omega in (0, 2) (LMGC90's RELAX): each local
     solution r* becomes r0 + omega (r* - r0), projected back on the cone
@@ -691,8 +700,10 @@ def _nlgs_worker(
 ):  # fmt: skip
     """Thread p of :func:`nlgs_threads`: sweeps its part; thread 0 also the serial points.
 
-    Per sweep: both parts at once, barrier, thread 0 sweeps the serial points
-    and evaluates the norm, barrier, both stop or go on. If thread 1 has not
+    Per sweep: thread 0 sweeps the serial points (across the cut, on moving
+    walls), barrier, both parts at once, barrier; thread 0 then evaluates the
+    norm and starts the next sweep or raises the stop flag, which both read
+    after the next barrier. If thread 1 has not
     started after _START_SPINS rounds (a machine too loaded to give it a core,
     or a runtime running both prange iterations on one thread), thread 0
     solves alone with the serial sweeps (same order, same numbers) and
@@ -723,31 +734,35 @@ def _nlgs_worker(
     gen = 0
     it = 0
     while True:
-        it += 1
-        _sweep_segment_pair(
-            p, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt,
-            c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, wall_vx, wall_vy,
-            wall_nx, wall_ny, wall_inv_mass, norm, coupled, grain_friction, wall_friction,
-            relax, sums,
-        )  # fmt: skip
-        gen = sync.barrier(state, gen)
         if p == 0:
-            _sweep_segment_pair(
-                2, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt,
-                c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, wall_vx,
-                wall_vy, wall_nx, wall_ny, wall_inv_mass, norm, coupled, grain_friction,
-                wall_friction, relax, sums,
-            )  # fmt: skip
-            res, stop = _residual(sums, n_c, norm)
-            ok = stop or res < tol
-            out[0] = it
-            out[1] = res
-            out[2] = 1.0 if ok else 0.0
-            if ok or it >= max_iter:
-                sync.atomic_add(state, _STOP, 1)
+            if it > 0:  # end of sweep `it`: the norm
+                res, stop = _residual(sums, n_c, norm)
+                ok = stop or res < tol
+                out[0] = it
+                out[1] = res
+                out[2] = 1.0 if ok else 0.0
+                if ok or it >= max_iter:
+                    sync.atomic_add(state, _STOP, 1)
+            if sync.atomic_load(state, _STOP) == 0:  # sweep it + 1 starts: the serial points
+                it += 1
+                for seg, reset in ((4, True), (5, False)):
+                    _sweep_segment(
+                        seg, reset, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj,
+                        c_wnn, c_wtt, c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass,
+                        inv_inertia, wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass, norm,
+                        coupled, grain_friction, wall_friction, relax, sums,
+                    )  # fmt: skip
         gen = sync.barrier(state, gen)
         if sync.atomic_load(state, _STOP) > 0:
             return
+        for seg, reset in ((2 * p, True), (2 * p + 1, False)):  # this thread's part
+            _sweep_segment(
+                seg, reset, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn,
+                c_wtt, c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
+                wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass, norm, coupled,
+                grain_friction, wall_friction, relax, sums,
+            )  # fmt: skip
+        gen = sync.barrier(state, gen)
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", parallel=True)
