@@ -60,7 +60,7 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
       verlet_skin                number >= 0, m                          - (engine picks)
       relaxation                 number in (0, 2), NLGS relaxation        1.0
                                  (LMGC90's RELAX; 1 = plain NLGS)
-      threads                    1 | 2, threads of the NLGS sweep (the   2
+      threads                    1 | 2, threads of the NLGS sweep (the   1
                                  results do not depend on it)
     stages                       non-empty list; each has name (unique, R),
                                  kind (R) and every (integer >= 1, overrides
@@ -126,7 +126,7 @@ DEFAULT_MAX_ITERATIONS = 10000
 DEFAULT_THETA = 0.5
 DEFAULT_NORM = "quad"
 DEFAULT_RELAXATION = 1.0  # NLGS relaxation factor
-DEFAULT_THREADS = 2  # threads of the NLGS sweep (1 or 2); never changes the numbers
+DEFAULT_THREADS = 1  # threads of the NLGS sweep (1 or 2); never changes the numbers
 DEFAULT_ISOTROPIC_MAX_DURATION = 20.0  # s
 DEFAULT_KINETIC_ENERGY = 1e-6  # kinetic energy / (confining_stress x box area)
 DEFAULT_STRESS_ERROR = 0.01  # relative gap of each wall stress to confining_stress

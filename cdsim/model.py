@@ -68,7 +68,7 @@ class Model:
     alert: float  # m: contact points with a predicted gap below it enter the solve
     skin: float  # m: Verlet skin of the candidate lists
     relaxation: float = 1.0  # NLGS relaxation factor omega in (0, 2)
-    threads: int = 2  # threads of the NLGS sweep (1 or 2); the numbers do not depend on it
+    threads: int = 1  # threads of the NLGS sweep (1 or 2); the numbers do not depend on it
 
     @property
     def has_polygons(self) -> bool:
@@ -153,7 +153,7 @@ def make_model(
     alert: float | None = None,
     skin: float | None = None,
     relaxation: float = 1.0,
-    threads: int = 2,
+    threads: int = 1,
 ) -> Model:
     """Build a Model from per-body shape codes, side counts and circumscribed diameters.
 

@@ -263,9 +263,9 @@ def test_frozen_tuples_and_hash(tmp_path: Path) -> None:
     assert config_hash(load_config(other)) == digest
     assert config_hash(parse_config(_mutated("bodies", "seed", 2))) != digest
     # the thread count changes how the sweep runs, not its numbers: a resume may change it
-    one = parse_config(_mutated("bodies", "solver.threads", 1))
-    assert one.solver.threads == 1 and config.solver.threads == 2
-    assert config_hash(one) == digest
+    two = parse_config(_mutated("bodies", "solver.threads", 2))
+    assert two.solver.threads == 2 and config.solver.threads == 1
+    assert config_hash(two) == digest
 
 
 def test_float_without_dot_and_yaml_quirks(tmp_path: Path) -> None:
