@@ -221,7 +221,7 @@ class _Work:
 
     def __init__(self) -> None:
         self.capacity = -1
-        self.bounds = np.zeros(7, np.int64)  # the six sweep segments (solver.sweep_order)
+        self.bounds = np.zeros(8, np.int64)  # the seven sweep segments (solver.sweep_order)
         self.body_part = np.zeros(0, np.int64)
         self.local = np.zeros(0, np.int64)  # body -> sweep-local slot
         self.slot_body = np.zeros(0, np.int64)  # sweep-local slot -> body (-1: gap)
@@ -251,8 +251,8 @@ def prepare(model: Model, data: Data) -> None:
         work.body_part = np.zeros(nb, np.int64)
         work.local = np.zeros(nb, np.int64)
         work.slot_body = np.zeros(nb + PART_GAP, np.int64)
-    n_parts = solver.split_bodies(nb, data.body_x, data.body_y, PARALLEL_MIN_POINTS, nc,
-                                  work.body_part)  # fmt: skip
+    n_parts = solver.split_bodies(nb, data.body_x, data.body_y, PARALLEL_MIN_POINTS, nc, buf.i,
+                                  buf.j, work.body_part)  # fmt: skip
     work.n_local = solver.local_numbering(nb, work.body_part, n_parts, PART_GAP, work.local,
                                           work.slot_body)  # fmt: skip
     solver.sweep_order(nc, buf.i, buf.j, work.body_part, model.wall_inv_mass > 0.0,

@@ -217,16 +217,19 @@ def apply_impulses(
 
 
 @njit(cache=True)
-def split_bodies(n_bodies, body_x, body_y, min_points, n_points, out_part):
-    """Part (0 or 1) of every body for the two-part parallel sweep; returns the number of parts.
+def split_bodies(n_bodies, body_x, body_y, min_points, n_c, c_i, c_j, out_part):
+    """Part (0 or 1) of every body for the two-part sweep; returns the number of parts.
 
-    The bodies are cut at the median of their coordinate along the sample's
-    longer side, so the two parts hold about as many bodies (and contacts)
-    each and only the contacts across the cut line join both. With fewer than
-    `min_points` contact points the split is not worth a thread launch: every
-    body is in part 0 and 1 is returned. Deterministic (ties broken by index).
+    The bodies are cut across the sample's longer side where the work is
+    halved: each body weighs 1 + its number of grain-grain points, and the
+    cut is the weighted median of the body coordinate along that side. So the
+    two parts hold about as many contact points each (a cut at the median
+    body left 38 % / 62 % of the points of a 10000-disk packing in the two
+    halves) and only the points across the cut line join both. With fewer
+    than `min_points` contact points the split is not worth it: every body is
+    in part 0 and 1 is returned. Deterministic (ties broken by index).
     """
-    if n_bodies < 2 or n_points < min_points:
+    if n_bodies < 2 or n_c < min_points:
         for b in range(n_bodies):
             out_part[b] = 0
         return 1
@@ -235,10 +238,18 @@ def split_bodies(n_bodies, body_x, body_y, min_points, n_points, out_part):
     y0 = body_y[:n_bodies].min()
     y1 = body_y[:n_bodies].max()
     coord = body_x[:n_bodies] if x1 - x0 > y1 - y0 else body_y[:n_bodies]
+    weight = np.ones(n_bodies, np.int64)
+    for k in range(n_c):
+        if c_j[k] >= 0:
+            weight[c_i[k]] += 1
+            weight[c_j[k]] += 1
+    total = weight.sum()
     rank = np.argsort(coord, kind="mergesort")
-    half = n_bodies // 2
+    acc = 0
     for r in range(n_bodies):
-        out_part[rank[r]] = 0 if r < half else 1
+        b = rank[r]
+        out_part[b] = 0 if 2 * acc < total else 1
+        acc += weight[b]
     return 2
 
 
@@ -281,14 +292,15 @@ def local_numbering(n_bodies, body_part, n_parts, pad, out_local, out_body):
 
 @njit(cache=True)
 def sweep_order(n_c, c_i, c_j, body_part, wall_shared, n_bodies, tile, out_order, out_bounds):
-    """Sweep order of the n_c points in six segments; out_bounds (7,) gets their limits.
+    """Sweep order of the n_c points in seven segments; out_bounds (8,) gets their limits.
 
-    Segments, in order: grain-grain points of part 0, grain-wall points of
-    part 0, the same two for part 1, grain-grain points across the cut, and
-    the points on walls whose velocity is an unknown (`wall_shared`: an
-    imposed-force wall, touched by both parts). Segments 0-1 and 2-3 share no
-    body and no moving wall, so the two parts can be swept at the same time
-    (:func:`nlgs`); the last two segments follow serially.
+    Segments, in order: 0 grain-grain points of part 0, 1 its points on
+    fixed or velocity-driven walls, 2 and 3 the same for part 1, 4 grain-grain
+    points across the cut, 5 and 6 the points of part 0's and part 1's bodies
+    on walls whose velocity is an unknown (`wall_shared`: an imposed-force
+    wall, touched by both parts). Segments 0-1 and 2-3 share no body and no
+    moving wall, so the two parts can be swept at the same time; segments
+    4-6 are swept one after the other (:func:`nlgs`).
 
     Inside each grain-grain segment the (spatial) detection order is cut into
     tiles of `tile` points, each tile sorted by a greedy colouring so that
@@ -297,26 +309,26 @@ def sweep_order(n_c, c_i, c_j, body_part, wall_shared, n_bodies, tile, out_order
     detection order. Deterministic.
     """
     label = np.empty(n_c, np.int64)
-    count_seg = np.zeros(6, np.int64)
+    count_seg = np.zeros(7, np.int64)
     for k in range(n_c):
         i = c_i[k]
         j = c_j[k]
         if j >= 0:
             s = 2 * body_part[i] if body_part[i] == body_part[j] else 4
         else:
-            s = 5 if wall_shared[-1 - j] else 2 * body_part[i] + 1
+            s = 5 + body_part[i] if wall_shared[-1 - j] else 2 * body_part[i] + 1
         label[k] = s
         count_seg[s] += 1
     out_bounds[0] = 0
-    for s in range(6):
+    for s in range(7):
         out_bounds[s + 1] = out_bounds[s] + count_seg[s]
     mask = np.zeros(n_bodies, np.int64)
     colour = np.empty(tile, np.int64)
     idx = np.empty(tile, np.int64)
     count = np.zeros(65, np.int64)
-    for s in range(6):
+    for s in range(7):
         q = out_bounds[s]
-        if s % 2 == 1 or s == 5:
+        if s in (1, 3, 5, 6):
             for k in range(n_c):
                 if label[k] == s:
                     out_order[q] = k
@@ -572,16 +584,17 @@ def _sweep_segment(
     wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
     norm, coupled, grain_friction, wall_friction, relax, sums,
 ):  # fmt: skip
-    """Sweep segment seg of :func:`sweep_order` (even: grain-grain, odd: grain-wall points).
+    """Sweep segment seg of :func:`sweep_order` (0, 2, 4: grain-grain, else grain-wall points).
 
-    Its norm terms go to row seg // 2 of sums (rows 0, 1: the parts, 2: the
-    serial points), cleared first when reset.
+    Its norm terms go to row (0, 0, 1, 1, 2, 2, 3)[seg] of sums (rows 0, 1:
+    the parts, 2: thread 0's serial points, 3: thread 1's), cleared first
+    when reset.
     """
-    row = seg // 2
+    row = seg // 2 if seg < 6 else 3
     if reset:
         for b in range(4):
             sums[row, b] = 0.0
-    if seg % 2 == 0:
+    if seg == 0 or seg == 2 or seg == 4:
         _grain_points(
             bounds[seg], bounds[seg + 1], c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj,
             c_wnn, c_wtt, c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
@@ -597,15 +610,15 @@ def _sweep_segment(
 
 @njit(cache=True)
 def _residual(sums, n_c, norm):
-    """(residual, stop) of a sweep from the three parts' norm terms, summed in a fixed order.
+    """(residual, stop) of a sweep from the four rows of norm terms, summed in a fixed order.
 
     quad = sqrt(sum |W dr|^2 / sum |W r|^2); max = max |W dr| / mean |W r|.
     stop without a residual when every impulse is zero (nothing to converge).
     """
-    sum_d = (sums[0, 0] + sums[1, 0]) + sums[2, 0]
-    sum_r = (sums[0, 1] + sums[1, 1]) + sums[2, 1]
-    sum_abs_r = (sums[0, 2] + sums[1, 2]) + sums[2, 2]
-    max_d = max(max(sums[0, 3], sums[1, 3]), sums[2, 3])
+    sum_d = ((sums[0, 0] + sums[1, 0]) + sums[2, 0]) + sums[3, 0]
+    sum_r = ((sums[0, 1] + sums[1, 1]) + sums[2, 1]) + sums[3, 1]
+    sum_abs_r = ((sums[0, 2] + sums[1, 2]) + sums[2, 2]) + sums[3, 2]
+    max_d = max(max(max(sums[0, 3], sums[1, 3]), sums[2, 3]), sums[3, 3])
     if sum_r <= 0.0:
         return 0.0, True
     if norm == 0:
@@ -621,13 +634,14 @@ def _nlgs_serial(
     tol, max_iter, norm, coupled, grain_friction, wall_friction, relax, sums,
 ):  # fmt: skip
     """The sweeps of :func:`nlgs` on one thread: the serial points, part 0, part 1."""
-    n_c = bounds[6]
+    n_c = bounds[7]
     it = 0
     res = 0.0
     while it < max_iter:
         it += 1
         # the serial points (across the cut, on moving walls), then part 0 and part 1
-        for seg, reset in ((4, True), (5, False), (0, True), (1, False), (2, True), (3, False)):
+        for seg, reset in ((4, True), (5, False), (6, True), (0, True), (1, False), (2, True),
+                           (3, False)):  # fmt: skip
             _sweep_segment(
                 seg, reset, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn,
                 c_wtt, c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
@@ -649,8 +663,8 @@ def nlgs(
 ):  # fmt: skip
     """Gauss-Seidel sweeps until convergence; velocities are updated after every local solve.
 
-    bounds (7,): the six segments of :func:`sweep_order`. Each sweep solves
-    the serial points (segment 4 across the cut, segment 5 on imposed-force
+    bounds (8,): the seven segments of :func:`sweep_order`. Each sweep solves
+    the serial points (segment 4 across the cut, 5 and 6 on imposed-force
     walls), then part 0 (segments 0-1) and part 1 (segments 2-3).
     :func:`nlgs_threads` runs the same sweeps with parts 0 and 1 on two
     threads and gives the same numbers. Why this order: over 300 steps of the
@@ -675,9 +689,9 @@ def nlgs(
     On entry (vx, vy, om, wall velocities) must equal v_free + M^-1 H r for
     the entry impulses (rn, rt). Returns (iterations, residual, converged).
     """
-    if bounds[6] == 0:
+    if bounds[7] == 0:
         return 0, 0.0, True
-    sums = np.empty((3, 8))  # norm terms of part 0, part 1 and the serial points
+    sums = np.empty((4, 8))  # norm terms: part 0, part 1, serial points of thread 0, 1
     return _nlgs_serial(
         bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
         c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, wall_vx, wall_vy, wall_nx, wall_ny,
@@ -700,10 +714,12 @@ def _nlgs_worker(
 ):  # fmt: skip
     """Thread p of :func:`nlgs_threads`: sweeps its part; thread 0 also the serial points.
 
-    Per sweep: thread 0 sweeps the serial points (across the cut, on moving
-    walls), barrier, both parts at once, barrier; thread 0 then evaluates the
-    norm and starts the next sweep or raises the stop flag, which both read
-    after the next barrier. If thread 1 has not
+    Per sweep: thread 0 sweeps the points across the cut and part 0's points
+    on moving walls, barrier, thread 1 part 1's points on moving walls (on the
+    core whose cache holds those bodies: a point swept by the other core costs
+    about 270 ns here instead of 15, measured), barrier, both parts at once,
+    barrier; thread 0 then evaluates the norm and starts the next sweep or
+    raises the stop flag, which both read after the next barrier. If thread 1 has not
     started after _START_SPINS rounds (a machine too loaded to give it a core,
     or a runtime running both prange iterations on one thread), thread 0
     solves alone with the serial sweeps (same order, same numbers) and
@@ -730,7 +746,11 @@ def _nlgs_worker(
                 out[1] = res
                 out[2] = 1.0 if ok else 0.0
                 return
-    n_c = bounds[6]
+    n_c = bounds[7]
+    moving_1 = bounds[7] > bounds[6]
+    if not moving_1:
+        for b in range(4):
+            sums[3, b] = 0.0
     gen = 0
     it = 0
     while True:
@@ -755,6 +775,15 @@ def _nlgs_worker(
         gen = sync.barrier(state, gen)
         if sync.atomic_load(state, _STOP) > 0:
             return
+        if moving_1:  # part 1's points on moving walls, on the core that holds part 1
+            if p == 1:
+                _sweep_segment(
+                    6, True, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn,
+                    c_wtt, c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
+                    wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass, norm, coupled,
+                    grain_friction, wall_friction, relax, sums,
+                )  # fmt: skip
+            gen = sync.barrier(state, gen)
         for seg, reset in ((2 * p, True), (2 * p + 1, False)):  # this thread's part
             _sweep_segment(
                 seg, reset, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn,
@@ -786,12 +815,12 @@ def nlgs_threads(
     out[0] = 0.0
     out[1] = 0.0
     out[2] = 1.0
-    if bounds[6] == 0:
+    if bounds[7] == 0:
         return 0, 0.0, True
     state = np.empty(32, np.int64)
     for a in range(32):
         state[a] = 0
-    sums = np.empty((3, 8))  # rows 64 bytes apart: the two threads write their own
+    sums = np.empty((4, 8))  # rows 64 bytes apart: the two threads write their own
     for p in prange(2):
         _nlgs_worker(
             p, state, out, sums, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj,

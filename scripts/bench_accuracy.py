@@ -27,7 +27,8 @@ its convergence check ``check`` (dt halved, tolerance ten times tighter: 1e-4, 1
 three one-factor sweeps around the default ``base`` (dt 1e-3, tolerance 1.666e-4,
 cap 10000): dt in {2e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2} s (the top wall moves
 1e-2 x dt m per step: at most 1e-4 m = 0.3 % of <d>), tolerance in {1e-6, 1e-5,
-1.666e-4, 1e-3}, cap in {50, 200, 1000, 10000}, and ``TWINS`` twins: ``base`` from
+1.666e-4, 1e-3}, cap in {50, 200, 1000, 10000}, the NLGS relaxation omega in
+{1.3, 1.45} (fewer sweeps a step; same fixed point), and ``TWINS`` twins: ``base`` from
 the start with every grain moved by ``TWIN_EPS`` x its diameter (random, seeded),
 compared with ``twin0`` (``base`` itself, run in the same invocation), which measure
 how far two runs drift apart by chaos alone. The reference is at the
@@ -121,6 +122,7 @@ class Variant:
     tolerance: float
     max_iterations: int
     perturb: int = 0  # twin: seed of the start perturbation (0: none)
+    relaxation: float = 1.0  # NLGS relaxation omega (solver.relaxation)
 
 
 def _variants() -> list[Variant]:
@@ -133,6 +135,8 @@ def _variants() -> list[Variant]:
         out.append(Variant(f"tol={tol:g}", "tolerance", **{**BASE, "tolerance": tol}))
     for cap in (50, 200, 1000):
         out.append(Variant(f"cap={cap}", "cap", **{**BASE, "max_iterations": cap}))
+    for omega in (1.3, 1.45):
+        out.append(Variant(f"relax={omega:g}", "relaxation", **BASE, relaxation=omega))
     for k in range(TWINS + 1):  # twin0: base itself, run with its twins
         out.append(Variant(f"twin{k}", "twin", **BASE, perturb=k))
     return out
@@ -244,7 +248,8 @@ def run_variant(config: Config, start: Start, v: Variant, cap_s: float, cpu_cap_
     data.contact_rn = data.contact_rn * scale
     data.contact_rt = data.contact_rt * scale
     model = dataclasses.replace(scene.model, dt=v.dt, tolerance=v.tolerance,
-                                max_iterations=v.max_iterations)  # fmt: skip
+                                max_iterations=v.max_iterations,
+                                relaxation=v.relaxation)  # fmt: skip
     smodel = stage_model(model, "biaxial", scene.wall_mass)
     state = StageState(index=1)
     start_stage(smodel, data, "biaxial", state, spec.velocity)
@@ -393,7 +398,8 @@ def plot_pareto(df: pd.DataFrame, shape: str, path: Path, floor: float) -> None:
     plt.close(fig)
 
 
-COLUMNS = ["shape", "variant", "group", "dt", "tolerance", "max_iterations", "status", "n_grains",
+COLUMNS = ["shape", "variant", "group", "dt", "tolerance", "max_iterations", "relaxation",
+           "status", "n_grains",
            "eq_end", "eq_reached", "steps", "wall_s", "cpu_s", "ms_per_step", "iterations_mean",
            "residual_mean", "capped_share", "qp_rms", "qp_res_err", "qp_res", "phi_rms",
            "a_rms", "an_rms", "at_rms", "against", "stress_gap", "penetration", "compaction",
@@ -462,7 +468,8 @@ def bench_shape(shape: str, args: argparse.Namespace) -> pd.DataFrame:
         r = run_variant(config, start, v, cap, cpu_cap)
         cv = r.pop("curves")
         row = {"shape": shape, "variant": v.name, "group": v.group, "dt": v.dt,
-               "tolerance": v.tolerance, "max_iterations": v.max_iterations, "n_grains": n,
+               "tolerance": v.tolerance, "max_iterations": v.max_iterations,
+               "relaxation": v.relaxation, "n_grains": n,
                "eq_end": eq_end, **r, "compaction": ci["reason"],
                "start_penetration": ci["penetration"], "engine": args.engine}  # fmt: skip
         grids.pop(v.name, None)

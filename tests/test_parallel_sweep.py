@@ -18,7 +18,8 @@ from cdsim.simulate import PARALLEL_MIN_POINTS, step
 def _dense_box(side=30, seed=4, top_force=0.0):
     """side x side disks on a square lattice, nearly touching, in a box, with random velocities.
 
-    top_force > 0: the top wall is driven by that force (N) instead of fixed.
+    top_force > 0: the top and right walls are driven by that force (N) instead of fixed
+    (the right one then touches both parts, the top one part 1 only).
     """
     rng = np.random.default_rng(seed)
     n = side * side
@@ -29,12 +30,13 @@ def _dense_box(side=30, seed=4, top_force=0.0):
         shape=np.zeros(n), sides=np.zeros(n), diameter=pitch * rng.uniform(0.985, 1.0, n),
         density=2600.0, wall_name=("bottom", "top", "left", "right"),
         wall_normal=[[0, 1], [0, -1], [1, 0], [-1, 0]], mu_grain=0.4, mu_wall=0.4, tolerance=1e-6,
-        wall_mode=[0, WALL_FORCE if top_force else 0, 0, 0], wall_mass=[0, 5.0, 0, 0],
+        wall_mode=[0, WALL_FORCE if top_force else 0, 0, WALL_FORCE if top_force else 0],
+        wall_mass=[0, 5.0, 0, 5.0],
     )  # fmt: skip
     data = make_data(
         model, x=(gx.ravel() + 0.5) * pitch, y=(gy.ravel() + 0.5) * pitch,
         vx=rng.normal(size=n) * 0.05, vy=rng.normal(size=n) * 0.05,
-        wall_point=[[0, 0], [0, length], [0, 0], [length, 0]], wall_force=[0, top_force, 0, 0],
+        wall_point=[[0, 0], [0, length], [0, 0], [length, 0]], wall_force=[0, top_force, 0, top_force],
     )  # fmt: skip
     for _ in range(5):
         step(model, data)
@@ -58,10 +60,10 @@ def test_parts_share_no_body_and_every_point_is_swept_once():
     b = w.bounds
     assert nc >= PARALLEL_MIN_POINTS
     assert sorted(w.order[:nc]) == list(range(nc))  # a permutation: each point once
-    assert b[0] == 0 and b[6] == nc and np.all(np.diff(b) >= 0)
+    assert b[0] == 0 and b[7] == nc and np.all(np.diff(b) >= 0)
     part = w.body_part
-    # the split is balanced by body count
-    assert abs(int(np.sum(part == 0)) - int(np.sum(part == 1))) <= 1
+    # the split is balanced by work: the two parts hold about as many points
+    assert abs((b[2] - b[0]) - (b[4] - b[2])) < 0.1 * nc
     # sweep-local numbers back to bodies; the parts' slots are a gap apart
     assert np.all(w.local[part == 1] >= w.local[part == 0].max() + 1 + simulate.PART_GAP)
     i = w.slot_body[w.i[:nc]]
@@ -75,7 +77,7 @@ def test_parts_share_no_body_and_every_point_is_swept_once():
         assert np.all(model.wall_inv_mass[-1 - j[wl]] == 0.0)  # no moving wall in a part
     cut = slice(b[4], b[5])
     assert np.all(j[cut] >= 0) and np.all(part[i[cut]] != part[j[cut]])
-    assert np.all(j[b[5] : b[6]] < 0)
+    assert np.all(j[b[5] : b[7]] < 0)
     # both parts hold real work, the serial remainder is small
     assert b[1] - b[0] > 0.3 * nc and b[3] - b[2] > 0.3 * nc
     assert b[5] - b[4] < 0.15 * nc
@@ -91,7 +93,11 @@ def test_force_driven_wall_points_are_swept_serially():
     for p in (0, 1):
         wl = slice(b[2 * p + 1], b[2 * p + 2])
         assert np.all(model.wall_inv_mass[-1 - j[wl]] == 0.0)
-    assert np.all(model.wall_inv_mass[-1 - j[b[5] : b[6]]] > 0.0)
+    assert np.all(model.wall_inv_mass[-1 - j[b[5] : b[7]]] > 0.0)
+    # each moving-wall point is swept by the thread that holds its body's part
+    i = w.slot_body[w.i[:nc]]
+    assert b[6] > b[5] and b[7] > b[6]
+    assert np.all(w.body_part[i[b[5] : b[6]]] == 0) and np.all(w.body_part[i[b[6] : b[7]]] == 1)
 
 
 def _kernel_args(model, d):
@@ -160,5 +166,5 @@ def test_small_scenes_are_not_split():
     d = _prepared(model, data)
     b = d.scratch.bounds
     assert d.contacts.count < PARALLEL_MIN_POINTS
-    assert b[2] == b[3] == b[4] == b[5]  # part 1 and the cut are empty
+    assert b[2] == b[3] == b[4] == b[5] and b[6] == b[7]  # only part 0 holds points
     assert not simulate.use_threads(model, b)
