@@ -60,8 +60,10 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
       verlet_skin                number >= 0, m                          - (engine picks)
       relaxation                 number in (0, 2), NLGS relaxation        1.0
                                  (LMGC90's RELAX; 1 = plain NLGS)
-      threads                    1 | 2, threads of the NLGS sweep (the   1
-                                 results do not depend on it)
+      threads                    1 | 2: 2 cuts the bodies in two parts   1
+                                 swept by two threads at once (another
+                                 sweep order than 1, so other numbers;
+                                 the same with one core or two)
     stages                       non-empty list; each has name (unique, R),
                                  kind (R) and every (integer >= 1, overrides
                                  output.every for the stage; -)
@@ -126,7 +128,7 @@ DEFAULT_MAX_ITERATIONS = 10000
 DEFAULT_THETA = 0.5
 DEFAULT_NORM = "quad"
 DEFAULT_RELAXATION = 1.0  # NLGS relaxation factor
-DEFAULT_THREADS = 1  # threads of the NLGS sweep (1 or 2); never changes the numbers
+DEFAULT_THREADS = 1  # threads of the NLGS sweep (1 or 2; 2 sweeps in two parts)
 DEFAULT_ISOTROPIC_MAX_DURATION = 20.0  # s
 DEFAULT_KINETIC_ENERGY = 1e-6  # kinetic energy / (confining_stress x box area)
 DEFAULT_STRESS_ERROR = 0.01  # relative gap of each wall stress to confining_stress
@@ -279,7 +281,7 @@ class SolverSpec:
     alert: float | None = None  # m; None: the engine picks
     verlet_skin: float | None = None  # m; None: the engine picks
     relaxation: float = DEFAULT_RELAXATION  # NLGS relaxation omega in (0, 2)
-    threads: int = DEFAULT_THREADS  # 1 | 2; how the sweep runs, not what it computes
+    threads: int = DEFAULT_THREADS  # 1 | 2: one sweep order, or two parts on two threads
 
 
 @dataclass(frozen=True)
@@ -1005,7 +1007,6 @@ def config_hash(config: Config) -> str:
     """sha256 (hex) of the canonical JSON of the parsed config, without text and source."""
     data = dataclasses.asdict(config)
     del data["text"], data["source"]
-    del data["solver"]["threads"]  # how the sweep runs, not what it computes: resume may change it
     blob = json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(blob.encode("utf-8")).hexdigest()
 

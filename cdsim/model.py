@@ -68,7 +68,7 @@ class Model:
     alert: float  # m: contact points with a predicted gap below it enter the solve
     skin: float  # m: Verlet skin of the candidate lists
     relaxation: float = 1.0  # NLGS relaxation factor omega in (0, 2)
-    threads: int = 1  # threads of the NLGS sweep (1 or 2); the numbers do not depend on it
+    threads: int = 1  # NLGS: 1 one part (solver.nlgs_flat); 2 two parts on two threads
 
     @property
     def has_polygons(self) -> bool:

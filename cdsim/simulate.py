@@ -251,8 +251,9 @@ def prepare(model: Model, data: Data) -> None:
         work.body_part = np.zeros(nb, np.int64)
         work.local = np.zeros(nb, np.int64)
         work.slot_body = np.zeros(nb + PART_GAP, np.int64)
-    n_parts = solver.split_bodies(nb, data.body_x, data.body_y, PARALLEL_MIN_POINTS, nc, buf.i,
-                                  buf.j, work.body_part)  # fmt: skip
+    min_points = PARALLEL_MIN_POINTS if model.threads >= 2 else nc + 1  # one thread: no split
+    n_parts = solver.split_bodies(nb, data.body_x, data.body_y, min_points, nc, buf.i, buf.j,
+                                  work.body_part)  # fmt: skip
     work.n_local = solver.local_numbering(nb, work.body_part, n_parts, PART_GAP, work.local,
                                           work.slot_body)  # fmt: skip
     solver.sweep_order(nc, buf.i, buf.j, work.body_part, model.wall_inv_mass > 0.0,
@@ -292,10 +293,12 @@ def _scatter_bodies(data: Data, work: _Work, local: tuple[np.ndarray, ...]) -> N
 
 
 def use_threads(model: Model, bounds: np.ndarray) -> bool:
-    """Whether the sweep runs on two threads: two non-empty parts, two threads allowed and free.
+    """Whether the two-part sweep runs on two threads: two parts, and two threads free.
 
-    The split into parts is made whatever the thread count, so the numbers
-    never depend on this choice (solver.nlgs_threads gives solver.nlgs's).
+    With solver.threads: 2 the bodies are split in two parts (enough points);
+    whether both threads then really run (numba threads, a supported
+    platform) never changes the numbers: solver.nlgs_threads gives
+    solver.nlgs's. solver.threads: 1 does not split (solver.nlgs_flat).
     """
     return (
         model.threads >= 2
@@ -321,12 +324,20 @@ def solve(model: Model, data: Data) -> None:
     args_v = _gather_bodies(model, data, work)
     args_w = (data.wall_vx, data.wall_vy, model.wall_nx, model.wall_ny, model.wall_inv_mass)
     solver.apply_impulses(*args_c, work.rn, work.rt, *args_v, *args_w)
-    kernel = solver.nlgs_threads if use_threads(model, work.bounds) else solver.nlgs
-    it, res, ok = kernel(
-        work.bounds, *args_c[1:], work.wnn, work.wtt, work.wnt, work.bias, work.mu, work.rn,
-        work.rt, *args_v, *args_w, model.tolerance, model.max_iterations, model.norm,
-        model.has_polygons, model.mu_grain > 0.0, model.mu_wall > 0.0, model.relaxation,
-    )  # fmt: skip
+    b = work.bounds
+    if b[4] > b[2]:  # two parts (solver.threads: 2): the two-part kernels, same numbers
+        kernel = solver.nlgs_threads if use_threads(model, b) else solver.nlgs
+        it, res, ok = kernel(
+            b, *args_c[1:], work.wnn, work.wtt, work.wnt, work.bias, work.mu, work.rn, work.rt,
+            *args_v, *args_w, model.tolerance, model.max_iterations, model.norm,
+            model.has_polygons, model.mu_grain > 0.0, model.mu_wall > 0.0, model.relaxation,
+        )  # fmt: skip
+    else:  # one part: grain-grain points [0, b[1]), then every wall point
+        it, res, ok = solver.nlgs_flat(
+            nc, b[1], *args_c[1:], work.wnn, work.wtt, work.wnt, work.bias, work.mu, work.rn,
+            work.rt, *args_v, *args_w, model.tolerance, model.max_iterations, model.norm,
+            model.has_polygons, model.mu_grain > 0.0, model.mu_wall > 0.0, model.relaxation,
+        )  # fmt: skip
     _scatter_bodies(data, work, args_v)
     data.iterations = int(it)
     data.residual = float(res)

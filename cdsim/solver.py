@@ -372,240 +372,212 @@ def sweep_order(n_c, c_i, c_j, body_part, wall_shared, n_bodies, tile, out_order
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
-def _grain_points(
-    k0, k1, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
-    c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, norm, coupled, friction, relax, out,
-):  # fmt: skip
-    """One Gauss-Seidel pass over the grain-grain points [k0, k1); adds its norms to out (4,).
-
-    out += (sum |W dr|^2, sum |W r|^2, sum |W r|, max |W dr|^2), the terms of
-    the convergence norms of :func:`nlgs`. friction False: normal part only.
-    """
-    sum_d = 0.0
-    sum_r = 0.0
-    sum_abs_r = 0.0
-    max_d = 0.0
-    for k in range(k0, k1 if friction else k0):
-        i = c_i[k]
-        j = c_j[k]
-        nx = c_nx[k]
-        ny = c_ny[k]
-        cni = c_cni[k]
-        cti = c_cti[k]
-        cnj = c_cnj[k]
-        ctj = c_ctj[k]
-        dvx = vx[j] - vx[i]
-        dvy = vy[j] - vy[i]
-        un = dvx * nx + dvy * ny + om[j] * cnj - om[i] * cni
-        ut = -dvx * ny + dvy * nx + om[j] * ctj - om[i] * cti
-        wnn = c_wnn[k]
-        wtt = c_wtt[k]
-        wnt = c_wnt[k]
-        rn0 = rn[k]
-        rt0 = rt[k]
-        bn = un - wnn * rn0 - wnt * rt0 + c_bias[k]
-        bt = ut - wnt * rn0 - wtt * rt0
-        if coupled:
-            rn1, rt1 = local_solve(wnn, wtt, wnt, bn, bt, c_mu[k])
-        else:
-            rn1 = max(0.0, -bn / wnn)
-            lim = c_mu[k] * rn1
-            rt1 = min(max(-bt / wtt, -lim), lim)
-        if relax != 1.0:
-            rn1 = max(0.0, rn0 + relax * (rn1 - rn0))
-            lim = c_mu[k] * rn1
-            rt1 = min(max(rt0 + relax * (rt1 - rt0), -lim), lim)
-        drn = rn1 - rn0
-        drt = rt1 - rt0
-        rn[k] = rn1
-        rt[k] = rt1
-        px = drn * nx - drt * ny
-        py = drn * ny + drt * nx
-        mi = inv_mass[i]
-        mj = inv_mass[j]
-        vx[i] -= mi * px
-        vy[i] -= mi * py
-        om[i] -= inv_inertia[i] * (drn * cni + drt * cti)
-        vx[j] += mj * px
-        vy[j] += mj * py
-        om[j] += inv_inertia[j] * (drn * cnj + drt * ctj)
-        a = wnn * drn
-        b = wtt * drt
-        d2 = a * a + b * b
-        sum_d += d2
-        a = wnn * rn1
-        b = wtt * rt1
-        r2 = a * a + b * b
-        sum_r += r2
-        if norm == 1:
-            sum_abs_r += math.sqrt(r2)
-            max_d = max(max_d, d2)
-    for k in range(k1 if friction else k0, k1):
-        i = c_i[k]
-        j = c_j[k]
-        nx = c_nx[k]
-        ny = c_ny[k]
-        cni = c_cni[k]
-        cnj = c_cnj[k]
-        un = (vx[j] - vx[i]) * nx + (vy[j] - vy[i]) * ny + om[j] * cnj - om[i] * cni
-        wnn = c_wnn[k]
-        rn0 = rn[k]
-        rn1 = max(0.0, rn0 + relax * ((wnn * rn0 - un - c_bias[k]) / wnn - rn0))
-        drn = rn1 - rn0
-        rn[k] = rn1
-        mi = inv_mass[i]
-        mj = inv_mass[j]
-        vx[i] -= mi * drn * nx
-        vy[i] -= mi * drn * ny
-        om[i] -= inv_inertia[i] * drn * cni
-        vx[j] += mj * drn * nx
-        vy[j] += mj * drn * ny
-        om[j] += inv_inertia[j] * drn * cnj
-        d2 = (wnn * drn) ** 2
-        sum_d += d2
-        r2 = (wnn * rn1) ** 2
-        sum_r += r2
-        if norm == 1:
-            sum_abs_r += math.sqrt(r2)
-            max_d = max(max_d, d2)
-    out[0] += sum_d
-    out[1] += sum_r
-    out[2] += sum_abs_r
-    out[3] = max(out[3], max_d)
-
-
-@njit(cache=True, fastmath=True, error_model="numpy")
-def _wall_points(
-    k0, k1, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_wnn, c_wtt, c_wnt, c_bias, c_mu, rn, rt,
-    vx, vy, om, inv_mass, inv_inertia, wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
-    norm, coupled, friction, relax, out,
-):  # fmt: skip
-    """One Gauss-Seidel pass over the grain-wall points [k0, k1) (j = -1 - wall); norms to out.
-
-    A wall with an inverse mass (imposed force) takes the reaction along its
-    normal; the others are never written (so two threads may read them).
-    """
-    sum_d = 0.0
-    sum_r = 0.0
-    sum_abs_r = 0.0
-    max_d = 0.0
-    for k in range(k0, k1 if friction else k0):
-        i = c_i[k]
-        w = -1 - c_j[k]
-        nx = c_nx[k]
-        ny = c_ny[k]
-        cni = c_cni[k]
-        cti = c_cti[k]
-        dvx = wall_vx[w] - vx[i]
-        dvy = wall_vy[w] - vy[i]
-        un = dvx * nx + dvy * ny - om[i] * cni
-        ut = -dvx * ny + dvy * nx - om[i] * cti
-        wnn = c_wnn[k]
-        wtt = c_wtt[k]
-        wnt = c_wnt[k]
-        rn0 = rn[k]
-        rt0 = rt[k]
-        bn = un - wnn * rn0 - wnt * rt0 + c_bias[k]
-        bt = ut - wnt * rn0 - wtt * rt0
-        if coupled:
-            rn1, rt1 = local_solve(wnn, wtt, wnt, bn, bt, c_mu[k])
-        else:
-            rn1 = max(0.0, -bn / wnn)
-            lim = c_mu[k] * rn1
-            rt1 = min(max(-bt / wtt, -lim), lim)
-        if relax != 1.0:
-            rn1 = max(0.0, rn0 + relax * (rn1 - rn0))
-            lim = c_mu[k] * rn1
-            rt1 = min(max(rt0 + relax * (rt1 - rt0), -lim), lim)
-        drn = rn1 - rn0
-        drt = rt1 - rt0
-        rn[k] = rn1
-        rt[k] = rt1
-        px = drn * nx - drt * ny
-        py = drn * ny + drt * nx
-        mi = inv_mass[i]
-        vx[i] -= mi * px
-        vy[i] -= mi * py
-        om[i] -= inv_inertia[i] * (drn * cni + drt * cti)
-        wm = wall_inv_mass[w]
-        if wm > 0.0:
-            ds = wm * (px * wall_nx[w] + py * wall_ny[w])
-            wall_vx[w] += ds * wall_nx[w]
-            wall_vy[w] += ds * wall_ny[w]
-        a = wnn * drn
-        b = wtt * drt
-        d2 = a * a + b * b
-        sum_d += d2
-        a = wnn * rn1
-        b = wtt * rt1
-        r2 = a * a + b * b
-        sum_r += r2
-        if norm == 1:
-            sum_abs_r += math.sqrt(r2)
-            max_d = max(max_d, d2)
-    for k in range(k1 if friction else k0, k1):
-        i = c_i[k]
-        w = -1 - c_j[k]
-        nx = c_nx[k]
-        ny = c_ny[k]
-        cni = c_cni[k]
-        un = (wall_vx[w] - vx[i]) * nx + (wall_vy[w] - vy[i]) * ny - om[i] * cni
-        wnn = c_wnn[k]
-        rn0 = rn[k]
-        rn1 = max(0.0, rn0 + relax * ((wnn * rn0 - un - c_bias[k]) / wnn - rn0))
-        drn = rn1 - rn0
-        rn[k] = rn1
-        mi = inv_mass[i]
-        vx[i] -= mi * drn * nx
-        vy[i] -= mi * drn * ny
-        om[i] -= inv_inertia[i] * drn * cni
-        wm = wall_inv_mass[w]
-        if wm > 0.0:
-            ds = wm * drn * (nx * wall_nx[w] + ny * wall_ny[w])
-            wall_vx[w] += ds * wall_nx[w]
-            wall_vy[w] += ds * wall_ny[w]
-        d2 = (wnn * drn) ** 2
-        sum_d += d2
-        r2 = (wnn * rn1) ** 2
-        sum_r += r2
-        if norm == 1:
-            sum_abs_r += math.sqrt(r2)
-            max_d = max(max_d, d2)
-    out[0] += sum_d
-    out[1] += sum_r
-    out[2] += sum_abs_r
-    out[3] = max(out[3], max_d)
-
-
-@njit(cache=True, fastmath=True, error_model="numpy")
-def _sweep_segment(
-    seg, reset, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt,
+def _sweep_segments(
+    segs, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt,
     c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
     wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
     norm, coupled, grain_friction, wall_friction, relax, sums,
 ):  # fmt: skip
-    """Sweep segment seg of :func:`sweep_order` (0, 2, 4: grain-grain, else grain-wall points).
+    """One Gauss-Seidel pass over the segments segs of :func:`sweep_order`, in that order.
 
-    Its norm terms go to row (0, 0, 1, 1, 2, 2, 3)[seg] of sums (rows 0, 1:
-    the parts, 2: thread 0's serial points, 3: thread 1's), cleared first
-    when reset.
+    Segments 0, 2, 4 join two grains, the others a grain (i) and a wall
+    (j = -1 - wall); a wall with an inverse mass (imposed force) takes the
+    reaction along its normal, the others are never written (so two threads
+    may read them). friction False (grain_friction for grain-grain points,
+    wall_friction for the others): the normal part only, no friction work.
+
+    Each segment's norm terms (sum |W dr|^2, sum |W r|^2, sum |W r|,
+    max |W dr|^2) go to row (0, 0, 1, 1, 2, 2, 3)[seg] of sums (rows 0, 1: the
+    parts, 2: thread 0's serial points, 3: thread 1's), which this call clears
+    first. All the segments of a call are swept inside it: a call of a numba
+    function taking this many arrays costs about 1 us (reference counts), so
+    the solver makes one call per sweep and thread phase, not one per segment.
     """
-    row = seg // 2 if seg < 6 else 3
-    if reset:
+    for seg in segs:
+        row = seg // 2 if seg < 6 else 3
         for b in range(4):
             sums[row, b] = 0.0
-    if seg == 0 or seg == 2 or seg == 4:
-        _grain_points(
-            bounds[seg], bounds[seg + 1], c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj,
-            c_wnn, c_wtt, c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
-            norm, coupled, grain_friction, relax, sums[row],
-        )  # fmt: skip
-    else:
-        _wall_points(
-            bounds[seg], bounds[seg + 1], c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_wnn, c_wtt,
-            c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, wall_vx, wall_vy,
-            wall_nx, wall_ny, wall_inv_mass, norm, coupled, wall_friction, relax, sums[row],
-        )  # fmt: skip
+    for seg in segs:
+        row = seg // 2 if seg < 6 else 3
+        k0 = bounds[seg]
+        k1 = bounds[seg + 1]
+        sum_d = 0.0
+        sum_r = 0.0
+        sum_abs_r = 0.0
+        max_d = 0.0
+        if seg == 0 or seg == 2 or seg == 4:
+            friction = grain_friction
+            for k in range(k0, k1 if friction else k0):
+                i = c_i[k]
+                j = c_j[k]
+                nx = c_nx[k]
+                ny = c_ny[k]
+                cni = c_cni[k]
+                cti = c_cti[k]
+                cnj = c_cnj[k]
+                ctj = c_ctj[k]
+                dvx = vx[j] - vx[i]
+                dvy = vy[j] - vy[i]
+                un = dvx * nx + dvy * ny + om[j] * cnj - om[i] * cni
+                ut = -dvx * ny + dvy * nx + om[j] * ctj - om[i] * cti
+                wnn = c_wnn[k]
+                wtt = c_wtt[k]
+                wnt = c_wnt[k]
+                rn0 = rn[k]
+                rt0 = rt[k]
+                bn = un - wnn * rn0 - wnt * rt0 + c_bias[k]
+                bt = ut - wnt * rn0 - wtt * rt0
+                if coupled:
+                    rn1, rt1 = local_solve(wnn, wtt, wnt, bn, bt, c_mu[k])
+                else:
+                    rn1 = max(0.0, -bn / wnn)
+                    lim = c_mu[k] * rn1
+                    rt1 = min(max(-bt / wtt, -lim), lim)
+                if relax != 1.0:
+                    rn1 = max(0.0, rn0 + relax * (rn1 - rn0))
+                    lim = c_mu[k] * rn1
+                    rt1 = min(max(rt0 + relax * (rt1 - rt0), -lim), lim)
+                drn = rn1 - rn0
+                drt = rt1 - rt0
+                rn[k] = rn1
+                rt[k] = rt1
+                px = drn * nx - drt * ny
+                py = drn * ny + drt * nx
+                mi = inv_mass[i]
+                mj = inv_mass[j]
+                vx[i] -= mi * px
+                vy[i] -= mi * py
+                om[i] -= inv_inertia[i] * (drn * cni + drt * cti)
+                vx[j] += mj * px
+                vy[j] += mj * py
+                om[j] += inv_inertia[j] * (drn * cnj + drt * ctj)
+                a = wnn * drn
+                b = wtt * drt
+                d2 = a * a + b * b
+                sum_d += d2
+                a = wnn * rn1
+                b = wtt * rt1
+                r2 = a * a + b * b
+                sum_r += r2
+                if norm == 1:
+                    sum_abs_r += math.sqrt(r2)
+                    max_d = max(max_d, d2)
+            for k in range(k1 if friction else k0, k1):
+                i = c_i[k]
+                j = c_j[k]
+                nx = c_nx[k]
+                ny = c_ny[k]
+                cni = c_cni[k]
+                cnj = c_cnj[k]
+                un = (vx[j] - vx[i]) * nx + (vy[j] - vy[i]) * ny + om[j] * cnj - om[i] * cni
+                wnn = c_wnn[k]
+                rn0 = rn[k]
+                rn1 = max(0.0, rn0 + relax * ((wnn * rn0 - un - c_bias[k]) / wnn - rn0))
+                drn = rn1 - rn0
+                rn[k] = rn1
+                mi = inv_mass[i]
+                mj = inv_mass[j]
+                vx[i] -= mi * drn * nx
+                vy[i] -= mi * drn * ny
+                om[i] -= inv_inertia[i] * drn * cni
+                vx[j] += mj * drn * nx
+                vy[j] += mj * drn * ny
+                om[j] += inv_inertia[j] * drn * cnj
+                d2 = (wnn * drn) ** 2
+                sum_d += d2
+                r2 = (wnn * rn1) ** 2
+                sum_r += r2
+                if norm == 1:
+                    sum_abs_r += math.sqrt(r2)
+                    max_d = max(max_d, d2)
+        else:
+            friction = wall_friction
+            for k in range(k0, k1 if friction else k0):
+                i = c_i[k]
+                w = -1 - c_j[k]
+                nx = c_nx[k]
+                ny = c_ny[k]
+                cni = c_cni[k]
+                cti = c_cti[k]
+                dvx = wall_vx[w] - vx[i]
+                dvy = wall_vy[w] - vy[i]
+                un = dvx * nx + dvy * ny - om[i] * cni
+                ut = -dvx * ny + dvy * nx - om[i] * cti
+                wnn = c_wnn[k]
+                wtt = c_wtt[k]
+                wnt = c_wnt[k]
+                rn0 = rn[k]
+                rt0 = rt[k]
+                bn = un - wnn * rn0 - wnt * rt0 + c_bias[k]
+                bt = ut - wnt * rn0 - wtt * rt0
+                if coupled:
+                    rn1, rt1 = local_solve(wnn, wtt, wnt, bn, bt, c_mu[k])
+                else:
+                    rn1 = max(0.0, -bn / wnn)
+                    lim = c_mu[k] * rn1
+                    rt1 = min(max(-bt / wtt, -lim), lim)
+                if relax != 1.0:
+                    rn1 = max(0.0, rn0 + relax * (rn1 - rn0))
+                    lim = c_mu[k] * rn1
+                    rt1 = min(max(rt0 + relax * (rt1 - rt0), -lim), lim)
+                drn = rn1 - rn0
+                drt = rt1 - rt0
+                rn[k] = rn1
+                rt[k] = rt1
+                px = drn * nx - drt * ny
+                py = drn * ny + drt * nx
+                mi = inv_mass[i]
+                vx[i] -= mi * px
+                vy[i] -= mi * py
+                om[i] -= inv_inertia[i] * (drn * cni + drt * cti)
+                wm = wall_inv_mass[w]
+                if wm > 0.0:
+                    ds = wm * (px * wall_nx[w] + py * wall_ny[w])
+                    wall_vx[w] += ds * wall_nx[w]
+                    wall_vy[w] += ds * wall_ny[w]
+                a = wnn * drn
+                b = wtt * drt
+                d2 = a * a + b * b
+                sum_d += d2
+                a = wnn * rn1
+                b = wtt * rt1
+                r2 = a * a + b * b
+                sum_r += r2
+                if norm == 1:
+                    sum_abs_r += math.sqrt(r2)
+                    max_d = max(max_d, d2)
+            for k in range(k1 if friction else k0, k1):
+                i = c_i[k]
+                w = -1 - c_j[k]
+                nx = c_nx[k]
+                ny = c_ny[k]
+                cni = c_cni[k]
+                un = (wall_vx[w] - vx[i]) * nx + (wall_vy[w] - vy[i]) * ny - om[i] * cni
+                wnn = c_wnn[k]
+                rn0 = rn[k]
+                rn1 = max(0.0, rn0 + relax * ((wnn * rn0 - un - c_bias[k]) / wnn - rn0))
+                drn = rn1 - rn0
+                rn[k] = rn1
+                mi = inv_mass[i]
+                vx[i] -= mi * drn * nx
+                vy[i] -= mi * drn * ny
+                om[i] -= inv_inertia[i] * drn * cni
+                wm = wall_inv_mass[w]
+                if wm > 0.0:
+                    ds = wm * drn * (nx * wall_nx[w] + ny * wall_ny[w])
+                    wall_vx[w] += ds * wall_nx[w]
+                    wall_vy[w] += ds * wall_ny[w]
+                d2 = (wnn * drn) ** 2
+                sum_d += d2
+                r2 = (wnn * rn1) ** 2
+                sum_r += r2
+                if norm == 1:
+                    sum_abs_r += math.sqrt(r2)
+                    max_d = max(max_d, d2)
+        sums[row, 0] += sum_d
+        sums[row, 1] += sum_r
+        sums[row, 2] += sum_abs_r
+        sums[row, 3] = max(sums[row, 3], max_d)
 
 
 @njit(cache=True)
@@ -626,7 +598,7 @@ def _residual(sums, n_c, norm):
     return math.sqrt(max_d) * n_c / sum_abs_r, False
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True, error_model="numpy")
 def _nlgs_serial(
     bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
     c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
@@ -640,14 +612,41 @@ def _nlgs_serial(
     while it < max_iter:
         it += 1
         # the serial points (across the cut, on moving walls), then part 0 and part 1
-        for seg, reset in ((4, True), (5, False), (6, True), (0, True), (1, False), (2, True),
-                           (3, False)):  # fmt: skip
-            _sweep_segment(
-                seg, reset, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn,
-                c_wtt, c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
-                wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass, norm, coupled,
-                grain_friction, wall_friction, relax, sums,
-            )  # fmt: skip
+        _sweep_segments(
+            (4, 5, 6, 0, 1, 2, 3),
+            bounds,
+            c_i,
+            c_j,
+            c_nx,
+            c_ny,
+            c_cni,
+            c_cti,
+            c_cnj,
+            c_ctj,
+            c_wnn,
+            c_wtt,
+            c_wnt,
+            c_bias,
+            c_mu,
+            rn,
+            rt,
+            vx,
+            vy,
+            om,
+            inv_mass,
+            inv_inertia,
+            wall_vx,
+            wall_vy,
+            wall_nx,
+            wall_ny,
+            wall_inv_mass,
+            norm,
+            coupled,
+            grain_friction,
+            wall_friction,
+            relax,
+            sums,
+        )
         res, stop = _residual(sums, n_c, norm)
         if stop or res < tol:
             return it, res, True
@@ -765,32 +764,118 @@ def _nlgs_worker(
                     sync.atomic_add(state, _STOP, 1)
             if sync.atomic_load(state, _STOP) == 0:  # sweep it + 1 starts: the serial points
                 it += 1
-                for seg, reset in ((4, True), (5, False)):
-                    _sweep_segment(
-                        seg, reset, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj,
-                        c_wnn, c_wtt, c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass,
-                        inv_inertia, wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass, norm,
-                        coupled, grain_friction, wall_friction, relax, sums,
-                    )  # fmt: skip
+                _sweep_segments(
+                    (4, 5),
+                    bounds,
+                    c_i,
+                    c_j,
+                    c_nx,
+                    c_ny,
+                    c_cni,
+                    c_cti,
+                    c_cnj,
+                    c_ctj,
+                    c_wnn,
+                    c_wtt,
+                    c_wnt,
+                    c_bias,
+                    c_mu,
+                    rn,
+                    rt,
+                    vx,
+                    vy,
+                    om,
+                    inv_mass,
+                    inv_inertia,
+                    wall_vx,
+                    wall_vy,
+                    wall_nx,
+                    wall_ny,
+                    wall_inv_mass,
+                    norm,
+                    coupled,
+                    grain_friction,
+                    wall_friction,
+                    relax,
+                    sums,
+                )
         gen = sync.barrier(state, gen)
         if sync.atomic_load(state, _STOP) > 0:
             return
         if moving_1:  # part 1's points on moving walls, on the core that holds part 1
             if p == 1:
-                _sweep_segment(
-                    6, True, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn,
-                    c_wtt, c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
-                    wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass, norm, coupled,
-                    grain_friction, wall_friction, relax, sums,
-                )  # fmt: skip
+                _sweep_segments(
+                    (6,),
+                    bounds,
+                    c_i,
+                    c_j,
+                    c_nx,
+                    c_ny,
+                    c_cni,
+                    c_cti,
+                    c_cnj,
+                    c_ctj,
+                    c_wnn,
+                    c_wtt,
+                    c_wnt,
+                    c_bias,
+                    c_mu,
+                    rn,
+                    rt,
+                    vx,
+                    vy,
+                    om,
+                    inv_mass,
+                    inv_inertia,
+                    wall_vx,
+                    wall_vy,
+                    wall_nx,
+                    wall_ny,
+                    wall_inv_mass,
+                    norm,
+                    coupled,
+                    grain_friction,
+                    wall_friction,
+                    relax,
+                    sums,
+                )
             gen = sync.barrier(state, gen)
-        for seg, reset in ((2 * p, True), (2 * p + 1, False)):  # this thread's part
-            _sweep_segment(
-                seg, reset, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn,
-                c_wtt, c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
-                wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass, norm, coupled,
-                grain_friction, wall_friction, relax, sums,
-            )  # fmt: skip
+        # this thread's part
+        _sweep_segments(
+            (2 * p, 2 * p + 1),
+            bounds,
+            c_i,
+            c_j,
+            c_nx,
+            c_ny,
+            c_cni,
+            c_cti,
+            c_cnj,
+            c_ctj,
+            c_wnn,
+            c_wtt,
+            c_wnt,
+            c_bias,
+            c_mu,
+            rn,
+            rt,
+            vx,
+            vy,
+            om,
+            inv_mass,
+            inv_inertia,
+            wall_vx,
+            wall_vy,
+            wall_nx,
+            wall_ny,
+            wall_inv_mass,
+            norm,
+            coupled,
+            grain_friction,
+            wall_friction,
+            relax,
+            sums,
+        )
         gen = sync.barrier(state, gen)
 
 
@@ -829,3 +914,223 @@ def nlgs_threads(
             grain_friction, wall_friction, relax,
         )  # fmt: skip
     return int(out[0]), out[1], out[2] > 0.0
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def nlgs_flat(
+    n_c, n_g, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
+    c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
+    wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
+    tol, max_iter, norm, coupled, grain_friction, wall_friction, relax,
+):  # fmt: skip
+    """One-part NLGS: the grain-grain points [0, n_g), then the grain-wall points [n_g, n_c).
+
+    The kernel of a one-thread solve (solver.threads: 1, where the bodies are
+    not split; :func:`nlgs` is the two-part layout's). Its four loops sit in
+    one function on purpose: the same sweep split into helper calls measured
+    18-25 % more per update (benchmarks in BENCHMARKS.md); velocities are
+    updated after every local solve.
+
+    relax: relaxation factor omega in (0, 2) (LMGC90's RELAX): each local
+    solution r* becomes r0 + omega (r* - r0), projected back on the cone
+    (r_n >= 0, |r_t| <= mu r_n); omega = 1 is plain NLGS. The fixed point, a
+    solution of every local problem, is the same for any omega.
+
+    grain_friction / wall_friction: False when every grain-grain / grain-wall
+    point is frictionless; their loop then does the normal part only (r_t = 0,
+    r_n = max(0, -b_n/W_nn) is then exact whatever W_nt), no friction work.
+
+    coupled: some point may have W_nt != 0 (polygons), so the exact 2x2
+    :func:`local_solve` is used; otherwise (disks and walls: W_nt = 0, the arm
+    is parallel to n) the exact solution is the branchless
+    r_n = max(0, -b_n/W_nn), r_t = clip(-b_t/W_tt, -mu r_n, mu r_n).
+
+    Points [0, n_g) join two grains, points [n_g, n_c) a grain (i) and a wall
+    (j = -1 - w). On entry (vx, vy, om, wall velocities) must equal
+    v_free + M^-1 H r for the entry impulses (rn, rt).
+    Returns (iterations, residual, converged).
+    """
+    if n_c == 0:
+        return 0, 0.0, True
+    it = 0
+    res = 0.0
+    converged = False
+    while it < max_iter:
+        it += 1
+        sum_d = 0.0
+        sum_r = 0.0
+        sum_abs_r = 0.0
+        max_d = 0.0
+        for k in range(n_g if grain_friction else 0):
+            i = c_i[k]
+            j = c_j[k]
+            nx = c_nx[k]
+            ny = c_ny[k]
+            cni = c_cni[k]
+            cti = c_cti[k]
+            cnj = c_cnj[k]
+            ctj = c_ctj[k]
+            dvx = vx[j] - vx[i]
+            dvy = vy[j] - vy[i]
+            un = dvx * nx + dvy * ny + om[j] * cnj - om[i] * cni
+            ut = -dvx * ny + dvy * nx + om[j] * ctj - om[i] * cti
+            wnn = c_wnn[k]
+            wtt = c_wtt[k]
+            wnt = c_wnt[k]
+            rn0 = rn[k]
+            rt0 = rt[k]
+            bn = un - wnn * rn0 - wnt * rt0 + c_bias[k]
+            bt = ut - wnt * rn0 - wtt * rt0
+            if coupled:
+                rn1, rt1 = local_solve(wnn, wtt, wnt, bn, bt, c_mu[k])
+            else:
+                rn1 = max(0.0, -bn / wnn)
+                lim = c_mu[k] * rn1
+                rt1 = min(max(-bt / wtt, -lim), lim)
+            if relax != 1.0:
+                rn1 = max(0.0, rn0 + relax * (rn1 - rn0))
+                lim = c_mu[k] * rn1
+                rt1 = min(max(rt0 + relax * (rt1 - rt0), -lim), lim)
+            drn = rn1 - rn0
+            drt = rt1 - rt0
+            rn[k] = rn1
+            rt[k] = rt1
+            px = drn * nx - drt * ny
+            py = drn * ny + drt * nx
+            mi = inv_mass[i]
+            mj = inv_mass[j]
+            vx[i] -= mi * px
+            vy[i] -= mi * py
+            om[i] -= inv_inertia[i] * (drn * cni + drt * cti)
+            vx[j] += mj * px
+            vy[j] += mj * py
+            om[j] += inv_inertia[j] * (drn * cnj + drt * ctj)
+            a = wnn * drn
+            b = wtt * drt
+            d2 = a * a + b * b
+            sum_d += d2
+            a = wnn * rn1
+            b = wtt * rt1
+            r2 = a * a + b * b
+            sum_r += r2
+            if norm == 1:
+                sum_abs_r += math.sqrt(r2)
+                max_d = max(max_d, d2)
+        for k in range(0 if grain_friction else n_g):
+            i = c_i[k]
+            j = c_j[k]
+            nx = c_nx[k]
+            ny = c_ny[k]
+            cni = c_cni[k]
+            cnj = c_cnj[k]
+            un = (vx[j] - vx[i]) * nx + (vy[j] - vy[i]) * ny + om[j] * cnj - om[i] * cni
+            wnn = c_wnn[k]
+            rn0 = rn[k]
+            rn1 = max(0.0, rn0 + relax * ((wnn * rn0 - un - c_bias[k]) / wnn - rn0))
+            drn = rn1 - rn0
+            rn[k] = rn1
+            mi = inv_mass[i]
+            mj = inv_mass[j]
+            vx[i] -= mi * drn * nx
+            vy[i] -= mi * drn * ny
+            om[i] -= inv_inertia[i] * drn * cni
+            vx[j] += mj * drn * nx
+            vy[j] += mj * drn * ny
+            om[j] += inv_inertia[j] * drn * cnj
+            d2 = (wnn * drn) ** 2
+            sum_d += d2
+            r2 = (wnn * rn1) ** 2
+            sum_r += r2
+            if norm == 1:
+                sum_abs_r += math.sqrt(r2)
+                max_d = max(max_d, d2)
+        for k in range(n_g, n_c if wall_friction else n_g):
+            i = c_i[k]
+            w = -1 - c_j[k]
+            nx = c_nx[k]
+            ny = c_ny[k]
+            cni = c_cni[k]
+            cti = c_cti[k]
+            dvx = wall_vx[w] - vx[i]
+            dvy = wall_vy[w] - vy[i]
+            un = dvx * nx + dvy * ny - om[i] * cni
+            ut = -dvx * ny + dvy * nx - om[i] * cti
+            wnn = c_wnn[k]
+            wtt = c_wtt[k]
+            wnt = c_wnt[k]
+            rn0 = rn[k]
+            rt0 = rt[k]
+            bn = un - wnn * rn0 - wnt * rt0 + c_bias[k]
+            bt = ut - wnt * rn0 - wtt * rt0
+            if coupled:
+                rn1, rt1 = local_solve(wnn, wtt, wnt, bn, bt, c_mu[k])
+            else:
+                rn1 = max(0.0, -bn / wnn)
+                lim = c_mu[k] * rn1
+                rt1 = min(max(-bt / wtt, -lim), lim)
+            if relax != 1.0:
+                rn1 = max(0.0, rn0 + relax * (rn1 - rn0))
+                lim = c_mu[k] * rn1
+                rt1 = min(max(rt0 + relax * (rt1 - rt0), -lim), lim)
+            drn = rn1 - rn0
+            drt = rt1 - rt0
+            rn[k] = rn1
+            rt[k] = rt1
+            px = drn * nx - drt * ny
+            py = drn * ny + drt * nx
+            mi = inv_mass[i]
+            vx[i] -= mi * px
+            vy[i] -= mi * py
+            om[i] -= inv_inertia[i] * (drn * cni + drt * cti)
+            ds = wall_inv_mass[w] * (px * wall_nx[w] + py * wall_ny[w])
+            wall_vx[w] += ds * wall_nx[w]
+            wall_vy[w] += ds * wall_ny[w]
+            a = wnn * drn
+            b = wtt * drt
+            d2 = a * a + b * b
+            sum_d += d2
+            a = wnn * rn1
+            b = wtt * rt1
+            r2 = a * a + b * b
+            sum_r += r2
+            if norm == 1:
+                sum_abs_r += math.sqrt(r2)
+                max_d = max(max_d, d2)
+        for k in range(n_c if wall_friction else n_g, n_c):
+            i = c_i[k]
+            w = -1 - c_j[k]
+            nx = c_nx[k]
+            ny = c_ny[k]
+            cni = c_cni[k]
+            un = (wall_vx[w] - vx[i]) * nx + (wall_vy[w] - vy[i]) * ny - om[i] * cni
+            wnn = c_wnn[k]
+            rn0 = rn[k]
+            rn1 = max(0.0, rn0 + relax * ((wnn * rn0 - un - c_bias[k]) / wnn - rn0))
+            drn = rn1 - rn0
+            rn[k] = rn1
+            mi = inv_mass[i]
+            vx[i] -= mi * drn * nx
+            vy[i] -= mi * drn * ny
+            om[i] -= inv_inertia[i] * drn * cni
+            ds = wall_inv_mass[w] * drn * (nx * wall_nx[w] + ny * wall_ny[w])
+            wall_vx[w] += ds * wall_nx[w]
+            wall_vy[w] += ds * wall_ny[w]
+            d2 = (wnn * drn) ** 2
+            sum_d += d2
+            r2 = (wnn * rn1) ** 2
+            sum_r += r2
+            if norm == 1:
+                sum_abs_r += math.sqrt(r2)
+                max_d = max(max_d, d2)
+        if sum_r <= 0.0:
+            res = 0.0
+            converged = True
+            break
+        if norm == 0:
+            res = math.sqrt(sum_d / sum_r)
+        else:
+            res = math.sqrt(max_d) * n_c / sum_abs_r
+        if res < tol:
+            converged = True
+            break
+    return it, res, converged

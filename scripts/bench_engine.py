@@ -12,11 +12,11 @@ for `--compaction` seconds of simulated time, then biaxial compression (top wall
     python scripts/bench_engine.py --threads 1           # one thread only
 
 With `--threads 1,2` (the default) each phase is run from the same state once
-per thread count, interleaved in chunks of `--chunk` steps: the two runs do
-exactly the same work (the numbers do not depend on the thread count, which
-is asserted on the iteration counts), so the ratio of their times is measured
-under the same machine load even on a shared, noisy machine. The compaction
-state each biaxial phase starts from is the one-thread run's (identical).
+per `solver.threads` setting, interleaved in chunks of `--chunk` steps, so
+the ratio of their times is measured under the same machine load even on a
+shared, noisy machine. The two settings sweep in different orders (2 cuts
+the bodies in two parts), so their iteration counts differ a little; the
+biaxial phase of both starts from the first setting's compacted state.
 
 Prints one line per phase and thread count and appends them to
 bench-results/engine.csv.
@@ -92,10 +92,6 @@ def phase(model, data, steps: int, sigma0: float, threads=(1,), chunk: int = 10)
                 its.append(d.iterations)
                 ncs.append(d.contacts.count)
         done += n
-    first = rec[threads[0]]
-    for t in threads[1:]:
-        if rec[t][0] != first[0] or rec[t][1] != first[1]:
-            raise SystemExit(f"threads={t} did different work than threads={threads[0]}")
     return {t: _summary(*rec[t]) for t in threads}, runs[threads[0]][1]
 
 

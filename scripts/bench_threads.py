@@ -1,10 +1,12 @@
 """Two threads against one: the NLGS sweep and the spin barrier, measured on this machine.
 
 1. The 1000-grain dense state of bench_skip (isotropic compaction of the
-   LMGC90 anchor scene), prepared once: `--sweeps` NLGS sweeps from zero
-   impulses by the one-thread kernel (solver.nlgs) and the two-thread one
-   (solver.nlgs_threads), interleaved `--repeat` times. Both give the same
-   numbers (asserted); the ratio of their times is the two-thread gain.
+   LMGC90 anchor scene), prepared once in the two-part layout of
+   `solver.threads: 2`: `--sweeps` NLGS sweeps from zero impulses by the
+   two-part kernel on one thread (solver.nlgs) and on two (solver.nlgs_threads),
+   interleaved `--repeat` times. Both give the same numbers (asserted); the
+   ratio of their times is the two-thread gain. For scale, the one-part
+   kernel of `solver.threads: 1` (solver.nlgs_flat) on the same points.
 2. The same two kernels with the serial points left out (so the parts alone,
    synchronised twice a sweep as in the solver).
 3. A synthetic loop of N independent latency-bound updates per thread
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
 import statistics
 import sys
 import time
@@ -100,6 +103,7 @@ def main() -> None:
     if not sync.SUPPORTED:
         raise SystemExit("the two-thread sweep needs x86-64 Linux")
     model, data = dense_state(a.n)
+    model = dataclasses.replace(model, threads=2)
     d = copy.deepcopy(data)
     for stage in (simulate.predict, simulate.detect, simulate.prepare, simulate.free_velocity):
         stage(model, d)
@@ -108,6 +112,21 @@ def main() -> None:
     parts = full.copy()
     parts[5] = parts[6] = parts[7] = parts[4]
     print(f"state: {nc} points, segments {full.tolist()}")
+    flat = copy.deepcopy(data)
+    one = dataclasses.replace(model, threads=1)
+    for stage in (simulate.predict, simulate.detect, simulate.prepare, simulate.free_velocity):
+        stage(one, flat)
+    w = flat.scratch
+    ts = []
+    for _ in range(a.repeat):
+        args = _args(one, flat, w.bounds)
+        t0 = time.perf_counter()
+        solver.nlgs_flat(nc, w.bounds[1], *args[1:], 0.0, a.sweeps, 0, one.has_polygons,
+                         one.mu_grain > 0, one.mu_wall > 0, 1.0)  # fmt: skip
+        ts.append(time.perf_counter() - t0)
+    t = statistics.median(ts)
+    print(f"one part (solver.threads: 1): {t / a.sweeps * 1e6:7.2f} us/sweep "
+          f"({t / (a.sweeps * nc) * 1e9:.1f} ns/update)")  # fmt: skip
     for label, bounds, n in (("whole sweep", full, nc), ("parts only", parts, int(parts[4]))):
         r = sweep_ab(model, d, bounds, a.sweeps, a.repeat)
         one, two = r["one thread"], r["two threads"]

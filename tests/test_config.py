@@ -262,10 +262,10 @@ def test_frozen_tuples_and_hash(tmp_path: Path) -> None:
     other.write_text("# another comment\n" + CONTRACT_EXAMPLE)
     assert config_hash(load_config(other)) == digest
     assert config_hash(parse_config(_mutated("bodies", "seed", 2))) != digest
-    # the thread count changes how the sweep runs, not its numbers: a resume may change it
+    # two threads sweep in another order (two parts): other numbers, another hash
     two = parse_config(_mutated("bodies", "solver.threads", 2))
     assert two.solver.threads == 2 and config.solver.threads == 1
-    assert config_hash(two) == digest
+    assert config_hash(two) != digest
 
 
 def test_float_without_dot_and_yaml_quirks(tmp_path: Path) -> None:

@@ -1,4 +1,4 @@
-"""The two-part sweep: parts share no body, and two threads give one thread's numbers."""
+"""The two-part sweep (solver.threads: 2): parts share no body; one core or two, same numbers."""
 
 from __future__ import annotations
 
@@ -30,13 +30,15 @@ def _dense_box(side=30, seed=4, top_force=0.0):
         shape=np.zeros(n), sides=np.zeros(n), diameter=pitch * rng.uniform(0.985, 1.0, n),
         density=2600.0, wall_name=("bottom", "top", "left", "right"),
         wall_normal=[[0, 1], [0, -1], [1, 0], [-1, 0]], mu_grain=0.4, mu_wall=0.4, tolerance=1e-6,
+        threads=2,
         wall_mode=[0, WALL_FORCE if top_force else 0, 0, WALL_FORCE if top_force else 0],
         wall_mass=[0, 5.0, 0, 5.0],
     )  # fmt: skip
     data = make_data(
         model, x=(gx.ravel() + 0.5) * pitch, y=(gy.ravel() + 0.5) * pitch,
         vx=rng.normal(size=n) * 0.05, vy=rng.normal(size=n) * 0.05,
-        wall_point=[[0, 0], [0, length], [0, 0], [length, 0]], wall_force=[0, top_force, 0, top_force],
+        wall_point=[[0, 0], [0, length], [0, 0], [length, 0]],
+        wall_force=[0, top_force, 0, top_force],
     )  # fmt: skip
     for _ in range(5):
         step(model, data)
@@ -145,20 +147,45 @@ def test_threaded_kernel_with_one_thread_falls_back_to_the_same_numbers():
     assert np.array_equal(a[14], b[14]) and np.array_equal(a[16], b[16])
 
 
-def test_one_or_two_threads_give_the_same_trajectory():
+@pytest.mark.skipif(not sync.SUPPORTED, reason="the threaded sweep needs x86-64 Linux")
+def test_two_part_runs_give_the_same_trajectory_on_one_core_or_two():
     runs = []
-    for threads in (1, 2):
+    before = numba.get_num_threads()
+    for cores in (1, 2):
         model, data = _dense_box(top_force=100.0)
-        model = dataclasses.replace(model, threads=threads)
+        numba.set_num_threads(min(cores, before))
         used = False
-        for _ in range(40):
-            step(model, data)
-            used |= simulate.use_threads(model, data.scratch.bounds)
-        assert used == (threads == 2 and sync.SUPPORTED and numba.get_num_threads() >= 2)
+        try:
+            for _ in range(40):
+                step(model, data)
+                used |= simulate.use_threads(model, data.scratch.bounds)
+        finally:
+            numba.set_num_threads(before)
+        assert used == (cores == 2 and before >= 2)
         runs.append((data.body_x.copy(), data.body_y.copy(), data.body_omega.copy(),
                      data.wall_px.copy(), data.wall_py.copy(), data.contact_rn.copy()))  # fmt: skip
     for x, y in zip(*runs):
         assert np.array_equal(x, y)
+
+
+def test_one_thread_sweeps_one_part_with_the_flat_kernel():
+    model, data = _dense_box(top_force=100.0)
+    one = dataclasses.replace(model, threads=1)
+    d = _prepared(one, data)
+    b = d.scratch.bounds
+    nc = d.contacts.count
+    assert nc >= PARALLEL_MIN_POINTS
+    assert b[2] == b[3] == b[4] and b[6] == b[7]  # no part 1, no cut
+    j = d.scratch.j[:nc]
+    assert np.all(j[: b[1]] >= 0) and np.all(j[b[1] :] < 0)  # the flat kernel's layout
+    assert np.all(d.scratch.local == np.arange(model.n_bodies))
+    # and it solves the same problem: both layouts converge to the same impulses
+    step(one, d)
+    d2 = _prepared(model, data)
+    step(model, d2)
+    f1 = np.sum(d.contact_rn)
+    f2 = np.sum(d2.contact_rn)
+    assert abs(f1 - f2) <= 1e-3 * abs(f1)
 
 
 def test_small_scenes_are_not_split():
