@@ -44,20 +44,36 @@ def _args(model, d, bounds):
             d.wall_vy.copy(), model.wall_nx, model.wall_ny, model.wall_inv_mass)  # fmt: skip
 
 
-def sweep_ab(model, d, bounds, sweeps: int, repeat: int) -> dict[str, float]:
-    """Median seconds per call of each kernel, interleaved; asserts equal results."""
+def sweep_ab(model, d, bounds, sweeps: int, repeat: int, flat=None) -> dict[str, float]:
+    """Median (and min) seconds per call of each kernel, interleaved; asserts equal results.
+
+    flat: (model, data) prepared with solver.threads 1, timed with solver.nlgs_flat in
+    the same rounds (the same points in its own one-part order).
+    """
     opts = (0.0, sweeps, 0, model.has_polygons, model.mu_grain > 0, model.mu_wall > 0, 1.0)
     a = _args(model, d, bounds)
     b = _args(model, d, bounds)
     ra = solver.nlgs(*a, *opts)
     rb = solver.nlgs_threads(*b, *opts)
     assert ra == rb and np.array_equal(a[14], b[14]), "threads changed the numbers"
-    ts = {"one thread": [], "two threads": []}
+
+    def one_part():
+        m1, d1 = flat
+        b1 = d1.scratch.bounds
+        args = _args(m1, d1, b1)
+        solver.nlgs_flat(d1.contacts.count, b1[1], *args[1:], *opts)
+
+    kernels = {
+        "one thread": lambda: solver.nlgs(*_args(model, d, bounds), *opts),
+        "two threads": lambda: solver.nlgs_threads(*_args(model, d, bounds), *opts),
+    }
+    if flat is not None:
+        kernels["one part"] = one_part
+    ts = {k: [] for k in kernels}
     for _ in range(repeat):
-        for name, kernel in (("one thread", solver.nlgs), ("two threads", solver.nlgs_threads)):
-            args = _args(model, d, bounds)
+        for name, run in kernels.items():
             t0 = time.perf_counter()
-            kernel(*args, *opts)
+            run()
             ts[name].append(time.perf_counter() - t0)
     return {k: statistics.median(v) for k, v in ts.items()} | {
         k + " (min)": min(v) for k, v in ts.items()
@@ -113,22 +129,15 @@ def main() -> None:
     parts[5] = parts[6] = parts[7] = parts[4]
     print(f"state: {nc} points, segments {full.tolist()}")
     flat = copy.deepcopy(data)
-    one = dataclasses.replace(model, threads=1)
+    one_model = dataclasses.replace(model, threads=1)
     for stage in (simulate.predict, simulate.detect, simulate.prepare, simulate.free_velocity):
-        stage(one, flat)
-    w = flat.scratch
-    ts = []
-    for _ in range(a.repeat):
-        args = _args(one, flat, w.bounds)
-        t0 = time.perf_counter()
-        solver.nlgs_flat(nc, w.bounds[1], *args[1:], 0.0, a.sweeps, 0, one.has_polygons,
-                         one.mu_grain > 0, one.mu_wall > 0, 1.0)  # fmt: skip
-        ts.append(time.perf_counter() - t0)
-    t = statistics.median(ts)
-    print(f"one part (solver.threads: 1): {t / a.sweeps * 1e6:7.2f} us/sweep "
-          f"({t / (a.sweeps * nc) * 1e9:.1f} ns/update)")  # fmt: skip
+        stage(one_model, flat)
     for label, bounds, n in (("whole sweep", full, nc), ("parts only", parts, int(parts[4]))):
-        r = sweep_ab(model, d, bounds, a.sweeps, a.repeat)
+        r = sweep_ab(model, d, bounds, a.sweeps, a.repeat, (one_model, flat) if n == nc else None)
+        if "one part" in r:
+            t = r["one part"]
+            print(f"one part (solver.threads: 1, nlgs_flat): {t / a.sweeps * 1e6:7.2f} us/sweep "
+                  f"({t / (a.sweeps * nc) * 1e9:.1f} ns/update)")  # fmt: skip
         one, two = r["one thread"], r["two threads"]
         best = r["two threads (min)"] / a.sweeps * 1e6
         print(f"{label:12s}: one thread {one / a.sweeps * 1e6:7.2f} us/sweep "
