@@ -195,3 +195,28 @@ def test_small_scenes_are_not_split():
     assert d.contacts.count < PARALLEL_MIN_POINTS
     assert b[2] == b[3] == b[4] == b[5] and b[6] == b[7]  # only part 0 holds points
     assert not simulate.use_threads(model, b)
+
+
+@pytest.mark.parametrize("norm", [0, 1])
+def test_flat_kernel_residual_is_the_documented_norm(norm):
+    """quad: sqrt(sum|W dr|^2 / sum|W r|^2); max: max|W dr| / mean|W r| over the last sweep."""
+    model, data = _dense_box()
+    one = dataclasses.replace(model, threads=1)
+    d = _prepared(one, data)
+    w = d.scratch
+    nc = d.contacts.count
+    n_g = int(w.bounds[1])
+    opts = (0.0, 0, norm, False, True, True, 1.0)
+
+    def run(sweeps):
+        a = _kernel_args(one, d)
+        out = solver.nlgs_flat(nc, n_g, *a[1:], *opts[:1], sweeps, *opts[2:])
+        return out, a[14][:nc].copy(), a[15][:nc].copy()
+
+    (_, _, _), rn0, rt0 = run(7)
+    (it, res, ok), rn1, rt1 = run(8)
+    assert it == 8 and not ok
+    wd = np.hypot(w.wnn[:nc] * (rn1 - rn0), w.wtt[:nc] * (rt1 - rt0))
+    wr = np.hypot(w.wnn[:nc] * rn1, w.wtt[:nc] * rt1)
+    expected = np.sqrt(np.sum(wd**2) / np.sum(wr**2)) if norm == 0 else wd.max() / wr.mean()
+    assert res == pytest.approx(expected, rel=1e-9)
