@@ -20,8 +20,13 @@ whether it is *closed* (no gravity, no moving or force-driven wall: no external 
    along the line of centres for two disks (along the wall normal for a disk and a wall,
    relative to the wall); for polygons, which rotate, the largest relative speed of any
    two of their material points, ``|v_j - v_i| + R_i |w_i| + R_j |w_j|`` (plus
-   ``R |w|`` against a wall). ``c = sum R (theta h w+)^2 / 2`` is the second-order
-   rotation the engine's linearised kinematics leave out (polygons only). ``s = theta h
+   ``R |w|`` against a wall). ``c`` is the second order the engine's linearised
+   kinematics leave out (polygons only): ``sum R (theta h w+)^2 / 2`` for each body's
+   own rotation (a vertex moves on a circle, not on its tangent), and for a pair
+   ``(theta h)^2 (|w_i+| + |w_j+|) u+``: a vertex sliding by ``theta h u+`` along a
+   face that turns by ``theta h |w+|`` over the part of the step the linearised gap
+   covers ends off the face by up to their product (``u+`` the relative speed bound
+   above, from the end-of-step velocities). ``s = theta h
    v_sig`` is the solver's share: ``v_sig`` is the largest violation
    ``max(0, -(u_n+ + max(0, g_m) / (theta h)))`` of the Signorini condition that the NLGS
    left at the step's contact points (recomputed here from the end-of-step velocities);
@@ -310,6 +315,11 @@ def penetration_check(model: Model, s0: _State, data: Data, round_off: float) ->
             dist = np.where(dist > 0.0, dist, 1.0)
             u = np.maximum(0.0, -((s0.vx[j] - s0.vx[i]) * ex + (s0.vy[j] - s0.vy[i]) * ey) / dist)
         bound = np.maximum(0.0, p0) + (1.0 - th) * h * u + curv[i] + curv[j] + slack + round_off
+        if model.has_polygons:  # a vertex sliding along a turning face (docstring, c)
+            w1 = data.body_omega
+            u1 = np.hypot(data.body_vx[j] - data.body_vx[i], data.body_vy[j] - data.body_vy[i])
+            u1 += R[i] * np.abs(w1[i]) + R[j] * np.abs(w1[j])
+            bound = bound + (th * h) ** 2 * (np.abs(w1[i]) + np.abs(w1[j])) * u1
         r = np.minimum(R[i], R[j])
         q = int(np.argmax(p1 - bound))
         out.margin, out.margin_rel = float(p1[q] - bound[q]), float((p1[q] - bound[q]) / r[q])
