@@ -459,9 +459,6 @@ def _sweep_segments(
                 b = wtt * rt1
                 r2 = a * a + b * b
                 sum_r += r2
-                if norm == 1:
-                    sum_abs_r += math.sqrt(r2)
-                    max_d = max(max_d, d2)
             for k in range(k1 if friction else k0, k1):
                 i = c_i[k]
                 j = c_j[k]
@@ -487,9 +484,6 @@ def _sweep_segments(
                 sum_d += d2
                 r2 = (wnn * rn1) ** 2
                 sum_r += r2
-                if norm == 1:
-                    sum_abs_r += math.sqrt(r2)
-                    max_d = max(max_d, d2)
         else:
             friction = wall_friction
             for k in range(k0, k1 if friction else k0):
@@ -543,9 +537,6 @@ def _sweep_segments(
                 b = wtt * rt1
                 r2 = a * a + b * b
                 sum_r += r2
-                if norm == 1:
-                    sum_abs_r += math.sqrt(r2)
-                    max_d = max(max_d, d2)
             for k in range(k1 if friction else k0, k1):
                 i = c_i[k]
                 w = -1 - c_j[k]
@@ -571,13 +562,42 @@ def _sweep_segments(
                 sum_d += d2
                 r2 = (wnn * rn1) ** 2
                 sum_r += r2
-                if norm == 1:
-                    sum_abs_r += math.sqrt(r2)
-                    max_d = max(max_d, d2)
         sums[row, 0] += sum_d
         sums[row, 1] += sum_r
         sums[row, 2] += sum_abs_r
         sums[row, 3] = max(sums[row, 3], max_d)
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _keep_impulses(n_c, rn, rt, rn_prev, rt_prev):
+    """rn_prev, rt_prev <- rn, rt (the max norm's reference at the start of a sweep)."""
+    for k in range(n_c):
+        rn_prev[k] = rn[k]
+        rt_prev[k] = rt[k]
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev, sums):
+    """The max norm's terms of a sweep into sums[0, 2:4] (max |W dr|^2, sum |W r|).
+
+    A pass after the sweep over each point's change since :func:`_keep_impulses`:
+    computing them inside the sweep loops behind `if norm == 1` cost 19 % per
+    update on the default (quad) path, measured. Rows 1-3 get zeros there.
+    """
+    max_d = 0.0
+    sum_abs_r = 0.0
+    for k in range(n_c):
+        a = c_wnn[k] * (rn[k] - rn_prev[k])
+        b = c_wtt[k] * (rt[k] - rt_prev[k])
+        max_d = max(max_d, a * a + b * b)
+        a = c_wnn[k] * rn[k]
+        b = c_wtt[k] * rt[k]
+        sum_abs_r += math.sqrt(a * a + b * b)
+    for row in range(1, 4):
+        sums[row, 2] = 0.0
+        sums[row, 3] = 0.0
+    sums[0, 2] = sum_abs_r
+    sums[0, 3] = max_d
 
 
 @njit(cache=True)
@@ -609,8 +629,12 @@ def _nlgs_serial(
     n_c = bounds[7]
     it = 0
     res = 0.0
+    rn_prev = np.empty(n_c if norm == 1 else 0)
+    rt_prev = np.empty(n_c if norm == 1 else 0)
     while it < max_iter:
         it += 1
+        if norm == 1:
+            _keep_impulses(n_c, rn, rt, rn_prev, rt_prev)
         # the serial points (across the cut, on moving walls), then part 0 and part 1
         _sweep_segments(
             (4, 5, 6, 0, 1, 2, 3),
@@ -647,6 +671,8 @@ def _nlgs_serial(
             relax,
             sums,
         )
+        if norm == 1:
+            _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev, sums)
         res, stop = _residual(sums, n_c, norm)
         if stop or res < tol:
             return it, res, True
@@ -746,6 +772,8 @@ def _nlgs_worker(
                 out[2] = 1.0 if ok else 0.0
                 return
     n_c = bounds[7]
+    rn_prev = np.empty(n_c if norm == 1 and p == 0 else 0)
+    rt_prev = np.empty(n_c if norm == 1 and p == 0 else 0)
     moving_1 = bounds[7] > bounds[6]
     if not moving_1:
         for b in range(4):
@@ -755,6 +783,8 @@ def _nlgs_worker(
     while True:
         if p == 0:
             if it > 0:  # end of sweep `it`: the norm
+                if norm == 1:
+                    _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev, sums)
                 res, stop = _residual(sums, n_c, norm)
                 ok = stop or res < tol
                 out[0] = it
@@ -764,6 +794,8 @@ def _nlgs_worker(
                     sync.atomic_add(state, _STOP, 1)
             if sync.atomic_load(state, _STOP) == 0:  # sweep it + 1 starts: the serial points
                 it += 1
+                if norm == 1:  # thread 1 waits at the barrier: nothing moves
+                    _keep_impulses(n_c, rn, rt, rn_prev, rt_prev)
                 _sweep_segments(
                     (4, 5),
                     bounds,
@@ -959,6 +991,7 @@ def nlgs_flat(
     # point (a branch for them inside the sweep loops cost 19 % per update, measured)
     rn_prev = np.empty(n_c if norm == 1 else 0)
     rt_prev = np.empty(n_c if norm == 1 else 0)
+    norm_terms = np.zeros((4, 8))
     while it < max_iter:
         it += 1
         sum_d = 0.0
@@ -966,9 +999,7 @@ def nlgs_flat(
         sum_abs_r = 0.0
         max_d = 0.0
         if norm == 1:
-            for k in range(n_c):
-                rn_prev[k] = rn[k]
-                rt_prev[k] = rt[k]
+            _keep_impulses(n_c, rn, rt, rn_prev, rt_prev)
         for k in range(n_g if grain_friction else 0):
             i = c_i[k]
             j = c_j[k]
@@ -1119,13 +1150,9 @@ def nlgs_flat(
             r2 = (wnn * rn1) ** 2
             sum_r += r2
         if norm == 1:
-            for k in range(n_c):
-                a = c_wnn[k] * (rn[k] - rn_prev[k])
-                b = c_wtt[k] * (rt[k] - rt_prev[k])
-                max_d = max(max_d, a * a + b * b)
-                a = c_wnn[k] * rn[k]
-                b = c_wtt[k] * rt[k]
-                sum_abs_r += math.sqrt(a * a + b * b)
+            _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev, norm_terms)
+            sum_abs_r = norm_terms[0, 2]
+            max_d = norm_terms[0, 3]
         if sum_r <= 0.0:
             res = 0.0
             converged = True
