@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint quick reproduce bench bench-accuracy bench-skip stress clean
+.PHONY: install demo test lint quick reproduce bench bench-accuracy bench-skip bench-threads stress clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -52,6 +52,9 @@ bench: $(STAMP)
 
 bench-skip: $(STAMP)
 	cd scripts && ../$(BIN)/python bench_skip.py
+
+bench-threads: $(STAMP)
+	$(BIN)/python scripts/bench_threads.py
 
 bench-accuracy: $(STAMP)
 	$(BIN)/python scripts/bench_accuracy.py
