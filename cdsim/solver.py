@@ -1,9 +1,15 @@
 """Nonlinear Gauss-Seidel (NLGS) for the contact impulses of one Moreau-Jean step.
 
-Stages, as in Box2D v3's solver: :func:`prepare` (arms and Delassus blocks),
+Stages, as in Box2D v3's solver: :func:`split_bodies` and :func:`sweep_order`
+(the order of the points), :func:`prepare` (arms and Delassus blocks),
 :func:`warm_start` (impulses of the previous step matched by contact key),
-:func:`apply_impulses` (velocities of the warm-started impulses),
-:func:`nlgs` (the sweeps), then the caller stores the impulses.
+:func:`apply_impulses` (velocities of the warm-started impulses), the sweeps,
+then the caller stores the impulses. The sweeps: :func:`nlgs_flat` for one
+part (``solver.threads: 1``, the default: grain-grain points, then wall
+points); :func:`nlgs` and :func:`nlgs_threads` for the two-part layout of
+``solver.threads: 2`` (the same numbers on one thread or two, the second
+using :mod:`cdsim.sync`). Body velocities are in sweep-local slots
+(:func:`local_numbering`), gathered before and scattered after by the caller.
 
 Local problem of contact alpha (2D, one point)
 ----------------------------------------------
