@@ -11,9 +11,10 @@ system call is emitted inline, so the kernels stay cacheable);
 
 Why spin barriers and not one ``prange`` per sweep: a numba parallel region
 costs 6-9 microseconds to launch on this machine (PERFORMANCE-NOTES and
-BENCHMARKS.md), about half a sweep of a 1000-grain sample; the barrier costs
-under a microsecond. The solver launches its two threads once per solve and
-keeps them for all its sweeps.
+BENCHMARKS.md), about half a sweep of a 1000-grain sample; a barrier costs
+0.3-1.3 microseconds here (measured with two threads doing nothing else).
+The solver launches its two threads once per solve and keeps them for all
+its sweeps.
 
 Slots used by :func:`barrier` (one 64-byte line apart, no false sharing):
 ``state[COUNT]`` threads arrived, ``state[GEN]`` the barrier's generation.
