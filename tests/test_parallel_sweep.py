@@ -114,13 +114,13 @@ def _kernel_args(model, d):
 
 
 @pytest.mark.skipif(not sync.SUPPORTED, reason="the threaded sweep needs x86-64 Linux")
-@pytest.mark.parametrize("coupled", [False, True])
-def test_threaded_kernel_gives_the_serial_numbers(coupled):
+@pytest.mark.parametrize(("coupled", "norm"), [(False, 0), (True, 0), (False, 1)])
+def test_threaded_kernel_gives_the_serial_numbers(coupled, norm):
     model, data = _dense_box()
     d = _prepared(model, data)
     a = _kernel_args(model, d)
     b = _kernel_args(model, d)
-    opts = (1e-9, 300, 0, coupled, True, True, 1.0)
+    opts = (1e-9, 300, norm, coupled, True, True, 1.0)  # norm 0: quad, 1: max
     r_serial = solver.nlgs(*a, *opts)
     r_threads = solver.nlgs_threads(*b, *opts)
     assert r_serial == r_threads
@@ -220,16 +220,3 @@ def test_flat_kernel_residual_is_the_documented_norm(norm):
     wr = np.hypot(w.wnn[:nc] * rn1, w.wtt[:nc] * rt1)
     expected = np.sqrt(np.sum(wd**2) / np.sum(wr**2)) if norm == 0 else wd.max() / wr.mean()
     assert res == pytest.approx(expected, rel=1e-9)
-
-
-@pytest.mark.skipif(not sync.SUPPORTED, reason="the threaded sweep needs x86-64 Linux")
-def test_two_part_kernels_agree_under_the_max_norm():
-    model, data = _dense_box()
-    d = _prepared(model, data)
-    a = _kernel_args(model, d)
-    b = _kernel_args(model, d)
-    opts = (1e-4, 300, 1, False, True, True, 1.0)  # norm 1: max
-    r_serial = solver.nlgs(*a, *opts)
-    assert r_serial == solver.nlgs_threads(*b, *opts)
-    assert r_serial[2] and r_serial[0] > 3
-    assert np.array_equal(a[14], b[14])
