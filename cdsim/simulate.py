@@ -226,6 +226,7 @@ class _Work:
         self.local = np.zeros(0, np.int64)  # body -> sweep-local slot
         self.slot_body = np.zeros(0, np.int64)  # sweep-local slot -> body (-1: gap)
         self.n_local = 0
+        self.one_part = True  # the sweep-local slots are the bodies
 
     def ensure(self, n: int) -> None:
         if n > self.capacity:
@@ -251,9 +252,13 @@ def prepare(model: Model, data: Data) -> None:
         work.body_part = np.zeros(nb, np.int64)
         work.local = np.zeros(nb, np.int64)
         work.slot_body = np.zeros(nb + PART_GAP, np.int64)
-    min_points = PARALLEL_MIN_POINTS if model.threads >= 2 else nc + 1  # one thread: no split
-    n_parts = solver.split_bodies(nb, data.body_x, data.body_y, min_points, nc, buf.i, buf.j,
-                                  work.body_part)  # fmt: skip
+    if model.threads >= 2:
+        n_parts = solver.split_bodies(nb, data.body_x, data.body_y, PARALLEL_MIN_POINTS, nc,
+                                      buf.i, buf.j, work.body_part)  # fmt: skip
+    else:  # one thread: one part, the flat kernel
+        work.body_part[:] = 0
+        n_parts = 1
+    work.one_part = n_parts == 1
     work.n_local = solver.local_numbering(nb, work.body_part, n_parts, PART_GAP, work.local,
                                           work.slot_body)  # fmt: skip
     solver.sweep_order(nc, buf.i, buf.j, work.body_part, model.wall_inv_mass > 0.0,
@@ -269,7 +274,14 @@ def prepare(model: Model, data: Data) -> None:
 
 
 def _gather_bodies(model: Model, data: Data, work: _Work) -> tuple[np.ndarray, ...]:
-    """(vx, vy, om, inv_mass, inv_inertia) in sweep-local slots (the gap slots are inert)."""
+    """(vx, vy, om, inv_mass, inv_inertia) in sweep-local slots (the gap slots are inert).
+
+    With one part the slots are the bodies themselves: the body arrays are
+    returned as they are (not copies), and :func:`_scatter_bodies` has nothing to do.
+    """
+    if work.one_part:
+        return (data.body_vx, data.body_vy, data.body_omega, model.body_inv_mass,
+                model.body_inv_inertia)  # fmt: skip
     body = work.slot_body[: work.n_local]
     live = body >= 0
     out = []
@@ -285,7 +297,9 @@ def _gather_bodies(model: Model, data: Data, work: _Work) -> tuple[np.ndarray, .
 
 
 def _scatter_bodies(data: Data, work: _Work, local: tuple[np.ndarray, ...]) -> None:
-    """Velocities of the sweep-local slots back to the bodies."""
+    """Velocities of the sweep-local slots back to the bodies (nothing with one part)."""
+    if work.one_part:
+        return
     slot = work.local
     data.body_vx[:] = local[0][slot]
     data.body_vy[:] = local[1][slot]

@@ -233,7 +233,8 @@ def split_bodies(n_bodies, body_x, body_y, min_points, n_c, c_i, c_j, out_part):
     body left 38 % / 62 % of the points of a 10000-disk packing in the two
     halves) and only the points across the cut line join both. With fewer
     than `min_points` contact points the split is not worth it: every body is
-    in part 0 and 1 is returned. Deterministic (ties broken by index).
+    in part 0 and 1 is returned. Deterministic (ties broken by index). Only
+    ``solver.threads: 2`` splits (the caller does not call it for one thread).
     """
     if n_bodies < 2 or n_c < min_points:
         for b in range(n_bodies):
@@ -334,6 +335,8 @@ def sweep_order(n_c, c_i, c_j, body_part, wall_shared, n_bodies, tile, out_order
     count = np.zeros(65, np.int64)
     for s in range(7):
         q = out_bounds[s]
+        if count_seg[s] == 0:
+            continue
         if s in (1, 3, 5, 6):
             for k in range(n_c):
                 if label[k] == s:
@@ -396,7 +399,7 @@ def _sweep_segments(
     max |W dr|^2) go to row (0, 0, 1, 1, 2, 2, 3)[seg] of sums (rows 0, 1: the
     parts, 2: thread 0's serial points, 3: thread 1's), which this call clears
     first. All the segments of a call are swept inside it: a call of a numba
-    function taking this many arrays costs about 1 us (reference counts), so
+    function taking this many arrays cost about 1 us here (measured), so
     the solver makes one call per sweep and thread phase, not one per segment.
     """
     for seg in segs:
@@ -583,12 +586,13 @@ def _keep_impulses(n_c, rn, rt, rn_prev, rt_prev):
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
-def _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev, sums):
-    """The max norm's terms of a sweep into sums[0, 2:4] (max |W dr|^2, sum |W r|).
+def _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev):
+    """(max |W dr|^2, sum |W r|) of a sweep: the max norm's terms.
 
-    A pass after the sweep over each point's change since :func:`_keep_impulses`:
-    computing them inside the sweep loops behind `if norm == 1` cost 19 % per
-    update on the default (quad) path, measured. Rows 1-3 get zeros there.
+    A pass after the sweep over each point's change since :func:`_keep_impulses`,
+    so the sweep loops carry no `if norm == 1` branch (measured during development
+    with a throwaway variant of the loop: that branch cost 19 % per update on the
+    default quad path; BENCHMARKS.md, "What made the sweep faster").
     """
     max_d = 0.0
     sum_abs_r = 0.0
@@ -599,6 +603,12 @@ def _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev, sums):
         a = c_wnn[k] * rn[k]
         b = c_wtt[k] * rt[k]
         sum_abs_r += math.sqrt(a * a + b * b)
+    return max_d, sum_abs_r
+
+
+@njit(cache=True)
+def _store_max_norm_terms(max_d, sum_abs_r, sums):
+    """Put the max norm's terms in row 0 of sums (rows 1-3 get zeros there)."""
     for row in range(1, 4):
         sums[row, 2] = 0.0
         sums[row, 3] = 0.0
@@ -643,42 +653,14 @@ def _nlgs_serial(
             _keep_impulses(n_c, rn, rt, rn_prev, rt_prev)
         # the serial points (across the cut, on moving walls), then part 0 and part 1
         _sweep_segments(
-            (4, 5, 6, 0, 1, 2, 3),
-            bounds,
-            c_i,
-            c_j,
-            c_nx,
-            c_ny,
-            c_cni,
-            c_cti,
-            c_cnj,
-            c_ctj,
-            c_wnn,
-            c_wtt,
-            c_wnt,
-            c_bias,
-            c_mu,
-            rn,
-            rt,
-            vx,
-            vy,
-            om,
-            inv_mass,
-            inv_inertia,
-            wall_vx,
-            wall_vy,
-            wall_nx,
-            wall_ny,
-            wall_inv_mass,
-            norm,
-            coupled,
-            grain_friction,
-            wall_friction,
-            relax,
-            sums,
-        )
+            (4, 5, 6, 0, 1, 2, 3), bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn,
+            c_wtt, c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, wall_vx,
+            wall_vy, wall_nx, wall_ny, wall_inv_mass, norm, coupled, grain_friction, wall_friction,
+            relax, sums,
+        )  # fmt: skip
         if norm == 1:
-            _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev, sums)
+            max_d, sum_abs_r = _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev)
+            _store_max_norm_terms(max_d, sum_abs_r, sums)
         res, stop = _residual(sums, n_c, norm)
         if stop or res < tol:
             return it, res, True
@@ -698,9 +680,10 @@ def nlgs(
     the serial points (segment 4 across the cut, 5 and 6 on imposed-force
     walls), then part 0 (segments 0-1) and part 1 (segments 2-3).
     :func:`nlgs_threads` runs the same sweeps with parts 0 and 1 on two
-    threads and gives the same numbers. Why this order: over 300 steps of the
-    1000-disk benchmark state it needs 980 sweeps a step (no split: 981;
-    the serial points last: 1060 over 100 steps); orders differing by 2-3 %
+    threads and gives the same numbers. Why this order: during development (a
+    throwaway script stepping the 1000-disk benchmark state) the serial points
+    swept first needed 980 sweeps a step over 300 steps, about as many as no
+    split (981), and swept last 1060 over 100 steps; orders differing by 2-3 %
     are within the spread of these chaotic runs.
 
     relax: relaxation factor omega in (0, 2) (LMGC90's RELAX): each local
@@ -748,10 +731,10 @@ def _nlgs_worker(
     Per sweep: thread 0 sweeps the points across the cut and part 0's points
     on moving walls, barrier, thread 1 part 1's points on moving walls (on the
     core whose cache holds those bodies: a point swept by the other core costs
-    about 270 ns here instead of 15, measured), barrier, both parts at once,
+    about 270 ns here instead of 15, BENCHMARKS.md), barrier, both parts at once,
     barrier; thread 0 then evaluates the norm and starts the next sweep or
-    raises the stop flag, which both read after the next barrier. If thread 1 has not
-    started after _START_SPINS rounds (a machine too loaded to give it a core,
+    raises the stop flag, which both read after the next barrier. If thread 1
+    has not started after _START_SPINS rounds (a machine too loaded to give it a core,
     or a runtime running both prange iterations on one thread), thread 0
     solves alone with the serial sweeps (same order, same numbers) and
     thread 1 returns at once when it starts.
@@ -790,7 +773,8 @@ def _nlgs_worker(
         if p == 0:
             if it > 0:  # end of sweep `it`: the norm
                 if norm == 1:
-                    _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev, sums)
+                    terms = _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev)
+                    _store_max_norm_terms(terms[0], terms[1], sums)
                 res, stop = _residual(sums, n_c, norm)
                 ok = stop or res < tol
                 out[0] = it
@@ -803,117 +787,30 @@ def _nlgs_worker(
                 if norm == 1:  # thread 1 waits at the barrier: nothing moves
                     _keep_impulses(n_c, rn, rt, rn_prev, rt_prev)
                 _sweep_segments(
-                    (4, 5),
-                    bounds,
-                    c_i,
-                    c_j,
-                    c_nx,
-                    c_ny,
-                    c_cni,
-                    c_cti,
-                    c_cnj,
-                    c_ctj,
-                    c_wnn,
-                    c_wtt,
-                    c_wnt,
-                    c_bias,
-                    c_mu,
-                    rn,
-                    rt,
-                    vx,
-                    vy,
-                    om,
-                    inv_mass,
-                    inv_inertia,
-                    wall_vx,
-                    wall_vy,
-                    wall_nx,
-                    wall_ny,
-                    wall_inv_mass,
-                    norm,
-                    coupled,
-                    grain_friction,
-                    wall_friction,
-                    relax,
-                    sums,
-                )
+                    (4, 5), bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt,
+                    c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, wall_vx,
+                    wall_vy, wall_nx, wall_ny, wall_inv_mass, norm, coupled, grain_friction,
+                    wall_friction, relax, sums,
+                )  # fmt: skip
         gen = sync.barrier(state, gen)
         if sync.atomic_load(state, _STOP) > 0:
             return
         if moving_1:  # part 1's points on moving walls, on the core that holds part 1
             if p == 1:
                 _sweep_segments(
-                    (6,),
-                    bounds,
-                    c_i,
-                    c_j,
-                    c_nx,
-                    c_ny,
-                    c_cni,
-                    c_cti,
-                    c_cnj,
-                    c_ctj,
-                    c_wnn,
-                    c_wtt,
-                    c_wnt,
-                    c_bias,
-                    c_mu,
-                    rn,
-                    rt,
-                    vx,
-                    vy,
-                    om,
-                    inv_mass,
-                    inv_inertia,
-                    wall_vx,
-                    wall_vy,
-                    wall_nx,
-                    wall_ny,
-                    wall_inv_mass,
-                    norm,
-                    coupled,
-                    grain_friction,
-                    wall_friction,
-                    relax,
-                    sums,
-                )
+                    (6,), bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt,
+                    c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, wall_vx,
+                    wall_vy, wall_nx, wall_ny, wall_inv_mass, norm, coupled, grain_friction,
+                    wall_friction, relax, sums,
+                )  # fmt: skip
             gen = sync.barrier(state, gen)
         # this thread's part
         _sweep_segments(
-            (2 * p, 2 * p + 1),
-            bounds,
-            c_i,
-            c_j,
-            c_nx,
-            c_ny,
-            c_cni,
-            c_cti,
-            c_cnj,
-            c_ctj,
-            c_wnn,
-            c_wtt,
-            c_wnt,
-            c_bias,
-            c_mu,
-            rn,
-            rt,
-            vx,
-            vy,
-            om,
-            inv_mass,
-            inv_inertia,
-            wall_vx,
-            wall_vy,
-            wall_nx,
-            wall_ny,
-            wall_inv_mass,
-            norm,
-            coupled,
-            grain_friction,
-            wall_friction,
-            relax,
-            sums,
-        )
+            (2 * p, 2 * p + 1), bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn,
+            c_wtt, c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, wall_vx,
+            wall_vy, wall_nx, wall_ny, wall_inv_mass, norm, coupled, grain_friction, wall_friction,
+            relax, sums,
+        )  # fmt: skip
         gen = sync.barrier(state, gen)
 
 
@@ -993,11 +890,9 @@ def nlgs_flat(
     it = 0
     res = 0.0
     converged = False
-    # the max norm's terms come from a pass after the sweep over the change of each
-    # point (a branch for them inside the sweep loops cost 19 % per update, measured)
+    # the max norm's terms come from a pass after the sweep (_max_norm_terms)
     rn_prev = np.empty(n_c if norm == 1 else 0)
     rt_prev = np.empty(n_c if norm == 1 else 0)
-    norm_terms = np.zeros((4, 8))
     while it < max_iter:
         it += 1
         sum_d = 0.0
@@ -1156,9 +1051,7 @@ def nlgs_flat(
             r2 = (wnn * rn1) ** 2
             sum_r += r2
         if norm == 1:
-            _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev, norm_terms)
-            sum_abs_r = norm_terms[0, 2]
-            max_d = norm_terms[0, 3]
+            max_d, sum_abs_r = _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev)
         if sum_r <= 0.0:
             res = 0.0
             converged = True

@@ -12,7 +12,8 @@ system call is emitted inline, so the kernels stay cacheable);
 Why spin barriers and not one ``prange`` per sweep: a numba parallel region
 costs 6-9 microseconds to launch on this machine (PERFORMANCE-NOTES and
 BENCHMARKS.md), about half a sweep of a 1000-grain sample; a barrier costs
-0.3-1.3 microseconds here (measured with two threads doing nothing else).
+0.3-1.3 microseconds here (two threads doing nothing but barriers, measured
+with a throwaway script; ``scripts/bench_threads.py`` times barriers with work).
 The solver launches its two threads once per solve and keeps them for all
 its sweeps.
 

@@ -9,14 +9,15 @@ for `--compaction` seconds of simulated time, then biaxial compression (top wall
     python scripts/bench_engine.py                       # 1000 disks
     python scripts/bench_engine.py --shape polygon       # 1000 pentagons
     python scripts/bench_engine.py --n 10000 --compaction 0.2 --biaxial 50
-    python scripts/bench_engine.py --threads 1           # one thread only
+    python scripts/bench_engine.py --threads 1,2         # one thread against two
 
-With `--threads 1,2` (the default) each phase is run from the same state once
-per `solver.threads` setting, interleaved in chunks of `--chunk` steps, so
-the ratio of their times is measured under the same machine load even on a
-shared, noisy machine. The two settings sweep in different orders (2 cuts
-the bodies in two parts), so their iteration counts differ a little; the
-biaxial phase of both starts from the first setting's compacted state.
+With `--threads 1,2` (the default is 1, the config's default) each phase is
+run from the same state once per `solver.threads` setting, interleaved in
+chunks of `--chunk` steps, so the ratio of their times is measured under the
+same machine load even on a shared, noisy machine. The two settings sweep in
+different orders (2 cuts the bodies in two parts), so their iteration counts
+differ a little; the biaxial phase of both starts from the first setting's
+compacted state.
 
 Prints one line per phase and thread count and appends them to
 bench-results/engine.csv.
@@ -118,7 +119,7 @@ def main() -> None:
     ap.add_argument("--biaxial", type=int, default=300, help="steps")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--relaxation", type=float, default=1.0, help="NLGS relaxation omega")
-    ap.add_argument("--threads", default="1,2", help="comma-separated thread counts (1, 2)")
+    ap.add_argument("--threads", default="1", help="comma-separated solver.threads (1, 2)")
     ap.add_argument("--chunk", type=int, default=10, help="steps per interleaved chunk")
     ap.add_argument("--out", default="bench-results/engine.csv")
     a = ap.parse_args()

@@ -64,12 +64,12 @@ def sweep_cost(model, data, sweeps: int, coupled: bool, grain_friction: bool, mu
     inv = simulate._gather_bodies(model, d, w)[3:]  # 1/m, 1/I in sweep-local body slots
 
     def run():
-        v = simulate._gather_bodies(model, d, w)[:3]  # velocities in sweep-local body slots
+        v = [a.copy() for a in simulate._gather_bodies(model, d, w)[:3]]  # sweep-local slots
         wv = (d.wall_vx.copy(), d.wall_vy.copy())
         rn = np.zeros_like(w.rn)
         rt = np.zeros_like(w.rt)
-        solver.nlgs(
-            w.bounds, w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt,
+        solver.nlgs_flat(  # the one-part kernel a default (one-thread) solve runs
+            nc, w.bounds[1], w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt,
             w.bias, mu, rn, rt, *v, *inv, *wv, model.wall_nx, model.wall_ny,
             model.wall_inv_mass, 0.0, sweeps, 0, coupled, grain_friction, False, 1.0,
         )  # fmt: skip

@@ -38,7 +38,7 @@ from cdsim import simulate, solver, sync  # noqa: E402
 
 def _args(model, d, bounds):
     w = d.scratch
-    v = simulate._gather_bodies(model, d, w)
+    v = [a.copy() for a in simulate._gather_bodies(model, d, w)]
     return (bounds, w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt,
             w.bias, w.mu, np.zeros_like(w.rn), np.zeros_like(w.rt), *v, d.wall_vx.copy(),
             d.wall_vy.copy(), model.wall_nx, model.wall_ny, model.wall_inv_mass)  # fmt: skip

@@ -104,7 +104,7 @@ def test_force_driven_wall_points_are_swept_serially():
 
 def _kernel_args(model, d):
     w = d.scratch
-    v = simulate._gather_bodies(model, d, w)  # sweep-local copies: vx, vy, om, 1/m, 1/I
+    v = [a.copy() for a in simulate._gather_bodies(model, d, w)]  # vx, vy, om, 1/m, 1/I
     wv = (d.wall_vx.copy(), d.wall_vy.copy())
     rn = np.zeros_like(w.rn)
     rt = np.zeros_like(w.rt)
@@ -180,16 +180,18 @@ def test_one_thread_sweeps_one_part_with_the_flat_kernel():
     assert np.all(j[: b[1]] >= 0) and np.all(j[b[1] :] < 0)  # the flat kernel's layout
     assert np.all(d.scratch.local == np.arange(model.n_bodies))
     # and it solves the same problem: both layouts converge to the same impulses
-    step(one, d)
-    d2 = _prepared(model, data)
+    d1 = copy.deepcopy(data)
+    step(one, d1)
+    d2 = copy.deepcopy(data)
     step(model, d2)
-    f1 = np.sum(d.contact_rn)
+    f1 = np.sum(d1.contact_rn)
     f2 = np.sum(d2.contact_rn)
     assert abs(f1 - f2) <= 1e-3 * abs(f1)
 
 
 def test_small_scenes_are_not_split():
     model, data = disk_box(n=30, seed=1)
+    model = dataclasses.replace(model, threads=2)  # asked for two parts, too few points
     d = _prepared(model, data)
     b = d.scratch.bounds
     assert d.contacts.count < PARALLEL_MIN_POINTS
