@@ -267,7 +267,7 @@ def prepare(model: Model, data: Data) -> None:
         nc, work.order, buf.i, buf.j, buf.x, buf.y, buf.nx, buf.ny, buf.gap,
         data.body_x, data.body_y, model.body_inv_mass, model.body_inv_inertia,
         model.wall_nx, model.wall_ny, model.wall_inv_mass, model.mu_grain, model.mu_wall,
-        1.0 / (model.theta * model.dt), work.local,
+        1.0 / (model.theta * model.dt), work.local, not model.has_polygons,
         work.i, work.j, work.nx, work.ny, work.cni, work.cti, work.cnj, work.ctj, work.wnn,
         work.wtt, work.wnt, work.bias, work.mu,
     )  # fmt: skip
@@ -346,7 +346,13 @@ def solve(model: Model, data: Data) -> None:
             *args_v, *args_w, model.tolerance, model.max_iterations, model.norm,
             model.has_polygons, model.mu_grain > 0.0, model.mu_wall > 0.0, model.relaxation,
         )  # fmt: skip
-    else:  # one part: grain-grain points [0, b[1]), then every wall point
+    elif not model.has_polygons:  # one part, disks: grain-grain points [0, b[1]), then walls
+        it, res, ok = solver.nlgs_disks(
+            nc, b[1], work.i, work.j, work.nx, work.ny, work.cti, work.ctj, work.wnn, work.wtt,
+            work.bias, model.mu_grain, model.mu_wall, work.rn, work.rt, *args_v, *args_w,
+            model.tolerance, model.max_iterations, model.norm, model.relaxation,
+        )  # fmt: skip
+    else:  # one part, polygons: grain-grain points [0, b[1]), then every wall point
         it, res, ok = solver.nlgs_flat(
             nc, b[1], *args_c[1:], work.wnn, work.wtt, work.wnt, work.bias, work.mu, work.rn,
             work.rt, *args_v, *args_w, model.tolerance, model.max_iterations, model.norm,

@@ -110,7 +110,7 @@ def local_solve(wnn, wtt, wnt, bn, bt, mu):
 def prepare(
     n_c, order, c_i, c_j, c_x, c_y, c_nx, c_ny, c_gap,
     body_x, body_y, inv_mass, inv_inertia,
-    wall_nx, wall_ny, wall_inv_mass, mu_grain, mu_wall, gap_scale, local,
+    wall_nx, wall_ny, wall_inv_mass, mu_grain, mu_wall, gap_scale, local, disks,
     out_i, out_j, out_nx, out_ny, out_cni, out_cti, out_cnj, out_ctj, out_wnn, out_wtt,
     out_wnt, out_bias, out_mu,
 ):  # fmt: skip
@@ -119,7 +119,12 @@ def prepare(
     Output slot q holds point order[q] (the sweep order, hot data apart from
     the detection buffer). gap_scale = 1/(theta h): out_bias = max(0, g_m) * gap_scale.
     out_i/out_j are sweep-local body numbers local[i] (:func:`local_numbering`);
-    a wall stays j = -1 - wall.
+    a wall stays j = -1 - wall. disks (no polygon in the scene): every point
+    lies on the line through the disk centres (or through the centre, normal
+    to the wall), so the normal arms a x n are zero by construction; they and
+    W_nt are stored as exact zeros rather than the rounding of the geometry,
+    so the warm start (:func:`apply_impulses`), the sweeps and
+    :func:`nlgs_disks` (which omits them) apply the same H.
     """
     for q in range(n_c):
         k = order[q]
@@ -131,7 +136,7 @@ def prepare(
         ty = nx
         ax = c_x[k] - body_x[i]
         ay = c_y[k] - body_y[i]
-        cni = ax * ny - ay * nx
+        cni = 0.0 if disks else ax * ny - ay * nx
         cti = ax * ty - ay * tx
         mi = inv_mass[i]
         ii = inv_inertia[i]
@@ -141,7 +146,7 @@ def prepare(
         if j >= 0:
             bx = c_x[k] - body_x[j]
             by = c_y[k] - body_y[j]
-            cnj = bx * ny - by * nx
+            cnj = 0.0 if disks else bx * ny - by * nx
             ctj = bx * ty - by * tx
             mj = inv_mass[j]
             ij = inv_inertia[j]
@@ -170,7 +175,7 @@ def prepare(
         out_ctj[q] = ctj
         out_wnn[q] = wnn
         out_wtt[q] = wtt
-        out_wnt[q] = wnt
+        out_wnt[q] = 0.0 if disks else wnt
         g = c_gap[k]
         out_bias[q] = g * gap_scale if g > 0.0 else 0.0
 
@@ -1050,6 +1055,197 @@ def nlgs_flat(
             sum_d += d2
             r2 = (wnn * rn1) ** 2
             sum_r += r2
+        if norm == 1:
+            max_d, sum_abs_r = _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev)
+        if sum_r <= 0.0:
+            res = 0.0
+            converged = True
+            break
+        if norm == 0:
+            res = math.sqrt(sum_d / sum_r)
+        else:
+            res = math.sqrt(max_d) * n_c / sum_abs_r
+        if res < tol:
+            converged = True
+            break
+    return it, res, converged
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def nlgs_disks(
+    n_c, n_g, c_i, c_j, c_nx, c_ny, c_cti, c_ctj, c_wnn, c_wtt, c_bias, mu_grain, mu_wall,
+    rn, rt, vx, vy, om, inv_mass, inv_inertia, wall_vx, wall_vy, wall_nx, wall_ny,
+    wall_inv_mass, tol, max_iter, norm, relax,
+):  # fmt: skip
+    """One-part NLGS of a scene without polygons: the kernel a default disk solve runs.
+
+    Points [0, n_g) join two disks, [n_g, n_c) a disk (i) and a wall
+    (j = -1 - w), in sweep order; shapes (n_c,) per point, (n_bodies,) per
+    body. On entry the velocities must equal v_free + M^-1 H r for the entry
+    impulses (rn, rt); returns (iterations, residual, converged) as
+    :func:`nlgs_flat`, whose polygon loops this is the disk case of.
+
+    What a disk allows (derivation in the module docstring): the arm of a
+    disk is parallel to n (a_i = R_i n, a_j = -R_j n), so a_i x n = 0 and
+    a_i x t = R_i: the normal impulse exerts no torque, the spin does not
+    enter u_n, and W_nt = 0 (:func:`prepare` with `disks` stores exactly
+    that). With W_nt = 0 the 2x2 Signorini-Coulomb problem decouples and its
+    exact solution is
+
+        r_n = max(0, r_n0 - (u_n + b_n) / W_nn)
+        r_t = clip(r_t0 - u_t / W_tt, -mu r_n, mu r_n)
+
+    (u the current relative velocity, b_n the gap term), computed here with
+    the reciprocals omega / W_nn and omega / W_tt taken once per solve (a
+    multiplication in the loop instead of a division on the critical path).
+    mu_grain / mu_wall are the scene's two friction coefficients: a
+    frictionless family of points runs a normal-only loop that touches no
+    spin at all.
+
+    relax (omega in (0, 2)): the projected over-relaxed form, r = proj(r0 -
+    omega W^-1 (u + b)) componentwise as above; omega = 1 is plain NLGS. Its
+    fixed points are those of omega = 1 (every local law satisfied). It differs
+    from :func:`nlgs_flat`'s form (relax the exact local solution, then
+    project) only where the local solution is on the cone's boundary.
+
+    Measured (BENCHMARKS.md, "disk kernel"): 10.4 -> 7.6 ns per point update
+    against :func:`nlgs_flat` with coupled False on the same 1000-disk
+    biaxial state.
+    """
+    if n_c == 0:
+        return 0, 0.0, True
+    it = 0
+    res = 0.0
+    converged = False
+    gn = np.empty(n_c)
+    gt = np.empty(n_c)
+    for k in range(n_c):
+        gn[k] = relax / c_wnn[k]
+        gt[k] = relax / c_wtt[k]
+    grain_friction = mu_grain > 0.0
+    wall_friction = mu_wall > 0.0
+    rn_prev = np.empty(n_c if norm == 1 else 0)
+    rt_prev = np.empty(n_c if norm == 1 else 0)
+    while it < max_iter:
+        it += 1
+        sum_d = 0.0
+        sum_r = 0.0
+        sum_abs_r = 0.0
+        max_d = 0.0
+        if norm == 1:
+            _keep_impulses(n_c, rn, rt, rn_prev, rt_prev)
+        for k in range(n_g if grain_friction else 0):
+            i = c_i[k]
+            j = c_j[k]
+            nx = c_nx[k]
+            ny = c_ny[k]
+            cti = c_cti[k]
+            ctj = c_ctj[k]
+            dvx = vx[j] - vx[i]
+            dvy = vy[j] - vy[i]
+            un = dvx * nx + dvy * ny
+            ut = -dvx * ny + dvy * nx + om[j] * ctj - om[i] * cti
+            rn0 = rn[k]
+            rt0 = rt[k]
+            rn1 = max(0.0, rn0 - (un + c_bias[k]) * gn[k])
+            lim = mu_grain * rn1
+            rt1 = min(max(rt0 - ut * gt[k], -lim), lim)
+            drn = rn1 - rn0
+            drt = rt1 - rt0
+            rn[k] = rn1
+            rt[k] = rt1
+            px = drn * nx - drt * ny
+            py = drn * ny + drt * nx
+            mi = inv_mass[i]
+            mj = inv_mass[j]
+            vx[i] -= mi * px
+            vy[i] -= mi * py
+            om[i] -= inv_inertia[i] * drt * cti
+            vx[j] += mj * px
+            vy[j] += mj * py
+            om[j] += inv_inertia[j] * drt * ctj
+            wnn = c_wnn[k]
+            wtt = c_wtt[k]
+            a = wnn * drn
+            b = wtt * drt
+            sum_d += a * a + b * b
+            a = wnn * rn1
+            b = wtt * rt1
+            sum_r += a * a + b * b
+        for k in range(0 if grain_friction else n_g):
+            i = c_i[k]
+            j = c_j[k]
+            nx = c_nx[k]
+            ny = c_ny[k]
+            un = (vx[j] - vx[i]) * nx + (vy[j] - vy[i]) * ny
+            rn0 = rn[k]
+            rn1 = max(0.0, rn0 - (un + c_bias[k]) * gn[k])
+            drn = rn1 - rn0
+            rn[k] = rn1
+            mi = inv_mass[i]
+            mj = inv_mass[j]
+            vx[i] -= mi * drn * nx
+            vy[i] -= mi * drn * ny
+            vx[j] += mj * drn * nx
+            vy[j] += mj * drn * ny
+            wnn = c_wnn[k]
+            sum_d += (wnn * drn) ** 2
+            sum_r += (wnn * rn1) ** 2
+        for k in range(n_g, n_c if wall_friction else n_g):
+            i = c_i[k]
+            w = -1 - c_j[k]
+            nx = c_nx[k]
+            ny = c_ny[k]
+            cti = c_cti[k]
+            dvx = wall_vx[w] - vx[i]
+            dvy = wall_vy[w] - vy[i]
+            un = dvx * nx + dvy * ny
+            ut = -dvx * ny + dvy * nx - om[i] * cti
+            rn0 = rn[k]
+            rt0 = rt[k]
+            rn1 = max(0.0, rn0 - (un + c_bias[k]) * gn[k])
+            lim = mu_wall * rn1
+            rt1 = min(max(rt0 - ut * gt[k], -lim), lim)
+            drn = rn1 - rn0
+            drt = rt1 - rt0
+            rn[k] = rn1
+            rt[k] = rt1
+            px = drn * nx - drt * ny
+            py = drn * ny + drt * nx
+            mi = inv_mass[i]
+            vx[i] -= mi * px
+            vy[i] -= mi * py
+            om[i] -= inv_inertia[i] * drt * cti
+            ds = wall_inv_mass[w] * (px * wall_nx[w] + py * wall_ny[w])
+            wall_vx[w] += ds * wall_nx[w]
+            wall_vy[w] += ds * wall_ny[w]
+            wnn = c_wnn[k]
+            wtt = c_wtt[k]
+            a = wnn * drn
+            b = wtt * drt
+            sum_d += a * a + b * b
+            a = wnn * rn1
+            b = wtt * rt1
+            sum_r += a * a + b * b
+        for k in range(n_c if wall_friction else n_g, n_c):
+            i = c_i[k]
+            w = -1 - c_j[k]
+            nx = c_nx[k]
+            ny = c_ny[k]
+            un = (wall_vx[w] - vx[i]) * nx + (wall_vy[w] - vy[i]) * ny
+            rn0 = rn[k]
+            rn1 = max(0.0, rn0 - (un + c_bias[k]) * gn[k])
+            drn = rn1 - rn0
+            rn[k] = rn1
+            mi = inv_mass[i]
+            vx[i] -= mi * drn * nx
+            vy[i] -= mi * drn * ny
+            ds = wall_inv_mass[w] * drn * (nx * wall_nx[w] + ny * wall_ny[w])
+            wall_vx[w] += ds * wall_nx[w]
+            wall_vy[w] += ds * wall_ny[w]
+            wnn = c_wnn[k]
+            sum_d += (wnn * drn) ** 2
+            sum_r += (wnn * rn1) ** 2
         if norm == 1:
             max_d, sum_abs_r = _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev)
         if sum_r <= 0.0:

@@ -52,3 +52,128 @@ def test_bare_clip_is_wrong_when_wnt_is_not_zero():
     rn_stick = (wnt * bt - wtt * bn) / det
     rt_clip = np.clip((wnt * bn - wnn * bt) / det, -mu * rn_stick, mu * rn_stick)
     assert abs(wnn * rn_stick + wnt * rt_clip + bn) > 1e-3
+
+
+# --- the disk kernel (solver.nlgs_disks) against the general one-part kernel -------------
+
+
+def _prepared_piston(mu_grain, mu_wall, steps=250):
+    """A piston box compressed for a few steps, then one step predicted, detected, prepared."""
+    import copy
+    import dataclasses
+
+    from scenes import piston_box
+
+    from cdsim import simulate
+
+    model, data = piston_box(n=120, force=400.0)
+    model = dataclasses.replace(model, mu_grain=mu_grain, mu_wall=mu_wall)
+    for _ in range(steps):
+        simulate.step(model, data)
+    d = copy.deepcopy(data)
+    simulate.predict(model, d)
+    simulate.detect(model, d)
+    simulate.prepare(model, d)
+    simulate.free_velocity(model, d)
+    return model, d
+
+
+def _state(model, d):
+    w = d.scratch
+    v = [d.body_vx.copy(), d.body_vy.copy(), d.body_omega.copy()]
+    wv = [d.wall_vx.copy(), d.wall_vy.copy()]
+    return w, v, wv, np.zeros_like(w.rn), np.zeros_like(w.rt)
+
+
+@pytest.mark.parametrize(("mu_grain", "mu_wall"), [(0.4, 0.0), (0.4, 0.3), (0.0, 0.3), (0.0, 0.0)])
+def test_disk_kernel_sweeps_as_the_exact_2x2_kernel(mu_grain, mu_wall):
+    """Sweep for sweep, nlgs_disks gives what nlgs_flat's exact 2x2 path gives (rounding only)."""
+    from cdsim import solver
+
+    model, d = _prepared_piston(mu_grain, mu_wall)
+    nc = d.contacts.count
+    n_g = int(d.scratch.bounds[1])
+    assert n_g > 80 and nc - n_g > 8  # grain-grain and wall points, one of them force-driven
+    assert np.any(model.wall_inv_mass[-1 - d.scratch.j[n_g:nc]] > 0.0)
+    out = []
+    for kernel in ("flat", "disks"):
+        w, v, wv, rn, rt = _state(model, d)
+        walls = (model.wall_nx, model.wall_ny, model.wall_inv_mass)
+        inv = (model.body_inv_mass, model.body_inv_inertia)
+        if kernel == "flat":  # coupled: the exact local_solve, independent of the disk shortcut
+            it, _, _ = solver.nlgs_flat(
+                nc, n_g, w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt,
+                w.bias, w.mu, rn, rt, *v, *inv, *wv, *walls, 0.0, 25, 0, True,
+                mu_grain > 0.0, mu_wall > 0.0, 1.0,
+            )  # fmt: skip
+        else:
+            it, _, _ = solver.nlgs_disks(
+                nc, n_g, w.i, w.j, w.nx, w.ny, w.cti, w.ctj, w.wnn, w.wtt, w.bias, mu_grain,
+                mu_wall, rn, rt, *v, *inv, *wv, *walls, 0.0, 25, 0, 1.0,
+            )  # fmt: skip
+        assert it == 25
+        out.append(np.concatenate([rn[:nc], rt[:nc], *v, *wv]))
+    scale = np.abs(out[0]).max()
+    assert scale > 0.0
+    np.testing.assert_allclose(out[1], out[0], rtol=0, atol=1e-9 * scale)
+    if mu_grain == 0.0 and mu_wall == 0.0:
+        assert np.all(out[1][nc : 2 * nc] == 0.0)  # no friction impulse, no spin work
+
+
+def test_disk_points_have_no_normal_arm():
+    """prepare for disks: a x n and W_nt exact zeros; the geometry agrees to rounding."""
+    model, d = _prepared_piston(0.4, 0.0)
+    w = d.scratch
+    nc = d.contacts.count
+    assert np.all(w.cni[:nc] == 0.0) and np.all(w.cnj[:nc] == 0.0) and np.all(w.wnt[:nc] == 0.0)
+    c = d.contacts
+    order = w.order[:nc]
+    i = c.i[order]
+    ax = c.x[order] - d.body_x[i]
+    ay = c.y[order] - d.body_y[i]
+    arm = ax * c.ny[order] - ay * c.nx[order]
+    assert np.all(np.abs(arm) < 1e-9 * model.body_radius[i])
+    # a parallel to n: the tangential arm a x t = a.n is the length of a
+    assert np.allclose(w.cti[:nc], np.hypot(ax, ay), rtol=1e-9)
+
+
+@pytest.mark.parametrize("relax", [0.7, 1.3])
+def test_relaxed_disk_kernel_converges_to_the_local_laws(relax):
+    """omega != 1 reaches a point where every contact satisfies Signorini and Coulomb."""
+    from cdsim import solver
+
+    model, d = _prepared_piston(0.4, 0.3)
+    nc = d.contacts.count
+    n_g = int(d.scratch.bounds[1])
+    w, v, wv, rn, rt = _state(model, d)
+    walls = (model.wall_nx, model.wall_ny, model.wall_inv_mass)
+    inv = (model.body_inv_mass, model.body_inv_inertia)
+    it, res, ok = solver.nlgs_disks(
+        nc, n_g, w.i, w.j, w.nx, w.ny, w.cti, w.ctj, w.wnn, w.wtt, w.bias, 0.4, 0.3, rn, rt,
+        *v, *inv, *wv, *walls, 1e-12, 100000, 0, relax,
+    )  # fmt: skip
+    assert ok and res < 1e-12
+    vx, vy, om = v
+    i = w.i[:nc]
+    j = w.j[:nc]
+    g = j >= 0
+    jj = np.where(g, j, 0)
+    wl = np.where(g, 0, -1 - j)
+    vjx = np.where(g, vx[jj], wv[0][wl])
+    vjy = np.where(g, vy[jj], wv[1][wl])
+    nx, ny = w.nx[:nc], w.ny[:nc]
+    un = (vjx - vx[i]) * nx + (vjy - vy[i]) * ny + w.bias[:nc]
+    ut = -(vjx - vx[i]) * ny + (vjy - vy[i]) * nx + np.where(g, om[jj] * w.ctj[:nc], 0.0)
+    ut -= om[i] * w.cti[:nc]
+    r_n, r_t = rn[:nc], rt[:nc]
+    mu = np.where(g, 0.4, 0.3)
+    uscale = np.abs(un).max() + np.abs(ut).max()
+    rscale = r_n.max()
+    assert rscale > 0.0
+    assert np.all(r_n >= 0.0) and np.all(un > -1e-6 * uscale)
+    assert np.all(np.abs(r_n * un) < 1e-6 * rscale * uscale)  # complementarity
+    assert np.all(np.abs(r_t) <= mu * r_n * (1 + 1e-12))  # in the cone
+    stick = np.abs(r_t) < mu * r_n * (1 - 1e-6)
+    assert np.all(np.abs(ut[stick]) < 1e-6 * uscale)  # inside: no slip
+    slide = (~stick) & (r_n > 1e-6 * rscale) & (np.abs(ut) > 1e-6 * uscale)
+    assert np.all(np.sign(r_t[slide]) == -np.sign(ut[slide]))  # friction opposes slip
