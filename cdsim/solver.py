@@ -4,9 +4,10 @@ Stages, as in Box2D v3's solver: :func:`split_bodies` and :func:`sweep_order`
 (the order of the points), :func:`prepare` (arms and Delassus blocks),
 :func:`warm_start` (impulses of the previous step matched by contact key),
 :func:`apply_impulses` (velocities of the warm-started impulses), the sweeps,
-then the caller stores the impulses. The sweeps: :func:`nlgs_flat` for one
-part (``solver.threads: 1``, the default: grain-grain points, then wall
-points); :func:`nlgs` and :func:`nlgs_threads` for the two-part layout of
+then the caller stores the impulses. The sweeps: for one part
+(``solver.threads: 1``, the default: grain-grain points, then wall points)
+:func:`nlgs_disks` in a scene without polygons and :func:`nlgs_flat` in one
+with polygons; :func:`nlgs` and :func:`nlgs_threads` for the two-part layout of
 ``solver.threads: 2`` (the same numbers on one thread or two, the second
 using :mod:`cdsim.sync`). Body velocities are in sweep-local slots
 (:func:`local_numbering`), gathered before and scattered after by the caller.
@@ -865,8 +866,9 @@ def nlgs_flat(
 ):  # fmt: skip
     """One-part NLGS: the grain-grain points [0, n_g), then the grain-wall points [n_g, n_c).
 
-    The kernel of a one-thread solve (solver.threads: 1, where the bodies are
-    not split; :func:`nlgs` is the two-part layout's). Its four loops sit in
+    The kernel of a one-thread solve with polygons (solver.threads: 1, where
+    the bodies are not split; a scene without polygons runs
+    :func:`nlgs_disks`, the two-part layout :func:`nlgs`). Its four loops sit in
     one function on purpose: the same sweep split into helper calls measured
     18-25 % more per update (benchmarks in BENCHMARKS.md); velocities are
     updated after every local solve.

@@ -3,10 +3,12 @@
 Each line compares the engine's path with the work it skips, on the same
 state, in one run (medians of repeated timings):
 
-1. disks: the uncoupled branchless local solve against the exact 2x2 polygon
-   solve (what a disk scene would pay if it ran the polygon path);
-2. frictionless points: the normal-only sweep against the frictional sweep
-   with mu = 0 (same solution, friction work done for nothing);
+1. disks: the disk kernel (no normal arms, no W_nt, branchless exact solve)
+   against the polygon kernel's exact 2x2 solve on the same points (what a
+   disk scene would pay if it ran the polygon path);
+2. frictionless points: the disk kernel's normal-only sweep against its
+   frictional sweep with mu = 1e-12 (friction impulses 1e-12 of the normal
+   ones: the friction work done for nothing);
 3. zero gravity: the free-velocity stage with g = 0 against g != 0;
 4. detection: the Verlet lists reused against a rebuild every step, and how
    often the lists were rebuilt over a run;
@@ -51,8 +53,15 @@ def dense_state(n: int = 1000):
     return m_iso, data
 
 
-def sweep_cost(model, data, sweeps: int, coupled: bool, grain_friction: bool, mu_zero: bool):
-    """Seconds for `sweeps` NLGS sweeps on a copy of the prepared state."""
+def sweep_cost(model, data, sweeps: int, kernel: str, mu_grain: float):
+    """Seconds for `sweeps` NLGS sweeps on a copy of the prepared state, and the updates.
+
+    kernel "disks": solver.nlgs_disks, what a one-thread disk scene runs;
+    "polygon": solver.nlgs_flat with the exact 2x2 local solve, what a polygon
+    scene runs (here on the same disk points). mu_grain: the grain-grain
+    friction (0: the normal-only loop; a tiny positive value: the frictional
+    loop doing friction work for a zero friction impulse).
+    """
     d = copy.deepcopy(data)
     simulate.predict(model, d)
     simulate.detect(model, d)
@@ -60,19 +69,26 @@ def sweep_cost(model, data, sweeps: int, coupled: bool, grain_friction: bool, mu
     simulate.free_velocity(model, d)
     w = d.scratch
     nc = d.contacts.count
-    mu = np.zeros_like(w.mu) if mu_zero else w.mu
-    inv = simulate._gather_bodies(model, d, w)[3:]  # 1/m, 1/I in sweep-local body slots
+    mu = np.where(w.j < 0, model.mu_wall, mu_grain)
+    inv = (model.body_inv_mass, model.body_inv_inertia)
+    walls = (model.wall_nx, model.wall_ny, model.wall_inv_mass)
 
     def run():
-        v = [a.copy() for a in simulate._gather_bodies(model, d, w)[:3]]  # sweep-local slots
+        v = (d.body_vx.copy(), d.body_vy.copy(), d.body_omega.copy())
         wv = (d.wall_vx.copy(), d.wall_vy.copy())
         rn = np.zeros_like(w.rn)
         rt = np.zeros_like(w.rt)
-        solver.nlgs_flat(  # the one-part kernel a default (one-thread) solve runs
-            nc, w.bounds[1], w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt,
-            w.bias, mu, rn, rt, *v, *inv, *wv, model.wall_nx, model.wall_ny,
-            model.wall_inv_mass, 0.0, sweeps, 0, coupled, grain_friction, False, 1.0,
-        )  # fmt: skip
+        if kernel == "disks":
+            solver.nlgs_disks(
+                nc, w.bounds[1], w.i, w.j, w.nx, w.ny, w.cti, w.ctj, w.wnn, w.wtt, w.bias,
+                mu_grain, model.mu_wall, rn, rt, *v, *inv, *wv, *walls, 0.0, sweeps, 0, 1.0,
+            )  # fmt: skip
+        else:
+            solver.nlgs_flat(
+                nc, w.bounds[1], w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt,
+                w.wnt, w.bias, mu, rn, rt, *v, *inv, *wv, *walls, 0.0, sweeps, 0, True,
+                mu_grain > 0.0, model.mu_wall > 0.0, 1.0,
+            )  # fmt: skip
 
     run()
     return median_time(run), nc * sweeps
@@ -82,14 +98,14 @@ def main() -> None:
     model, data = dense_state()
     sweeps = 200
     rows = []
-    t_unc, upd = sweep_cost(model, data, sweeps, False, True, False)
-    t_cpl, _ = sweep_cost(model, data, sweeps, True, True, False)
-    rows.append(("disk points: branchless uncoupled solve", t_unc / upd * 1e9,
-                 "exact 2x2 polygon solve", t_cpl / upd * 1e9))  # fmt: skip
-    t_fl, _ = sweep_cost(model, data, sweeps, False, False, True)
-    t_fr, _ = sweep_cost(model, data, sweeps, False, True, True)
+    t_unc, upd = sweep_cost(model, data, sweeps, "disks", 0.4)
+    t_cpl, _ = sweep_cost(model, data, sweeps, "polygon", 0.4)
+    rows.append(("disk points: disk kernel (nlgs_disks)", t_unc / upd * 1e9,
+                 "polygon kernel, exact 2x2 solve", t_cpl / upd * 1e9))  # fmt: skip
+    t_fl, _ = sweep_cost(model, data, sweeps, "disks", 0.0)
+    t_fr, _ = sweep_cost(model, data, sweeps, "disks", 1e-12)
     rows.append(("frictionless: normal-only sweep", t_fl / upd * 1e9,
-                 "frictional sweep with mu = 0", t_fr / upd * 1e9))  # fmt: skip
+                 "frictional sweep, mu = 1e-12", t_fr / upd * 1e9))  # fmt: skip
     d = copy.deepcopy(data)
     g0 = median_time(lambda: [simulate._free_velocity(
         d.body_vx, d.body_vy, 0.0, 0.0, 1e-4, d.wall_vx, d.wall_vy, model.wall_nx,
