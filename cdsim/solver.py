@@ -107,6 +107,67 @@ def local_solve(wnn, wtt, wnt, bn, bt, mu):
     return rn, rt
 
 
+@njit(cache=True, fastmath=True, error_model="numpy")
+def factor_blocks(n_c, c_wnn, c_wtt, c_wnt, c_mu, out_inn, out_int, out_itt, out_gp, out_gm):
+    """What :func:`local_solve_factored` needs of each point's block, once per solve.
+
+    Shapes (n_c,). W^-1 = [[W_tt, -W_nt], [-W_nt, W_nn]] / det (out_inn,
+    out_int, out_itt), and the sliding reciprocals out_gp = 1/(W_nn - mu W_nt)
+    (s = +1) and out_gm = 1/(W_nn + mu W_nt) (s = -1), stored as -1 where the
+    denominator is not positive (the factored solve then defers to
+    :func:`local_solve`).
+    """
+    for k in range(n_c):
+        wnn = c_wnn[k]
+        wtt = c_wtt[k]
+        wnt = c_wnt[k]
+        det = wnn * wtt - wnt * wnt
+        out_inn[k] = wtt / det
+        out_int[k] = -wnt / det
+        out_itt[k] = wnn / det
+        den = wnn - c_mu[k] * wnt
+        out_gp[k] = 1.0 / den if den > 0.0 else -1.0
+        den = wnn + c_mu[k] * wnt
+        out_gm[k] = 1.0 / den if den > 0.0 else -1.0
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def local_solve_factored(wnn, wtt, wnt, bn, bt, mu, inn, int_, itt, gp, gm):
+    """:func:`local_solve` with the block's inverse and sliding reciprocals given.
+
+    Same solution, with multiplications where :func:`local_solve` divides, and
+    one sliding case instead of two tries. Why one: let r_s = -W^-1 b be the
+    stick solution and r a sliding solution (u_n = 0, r_t = -s mu r_n,
+    s u_t >= 0). Then u = W (r - r_s); u_n = 0 gives W_nn dn = -W_nt dt with
+    d = r - r_s, so u_t = dt (W_nn W_tt - W_nt^2) / W_nn has the sign of
+    r_t - rt_s. For s = +1 (r_t = -mu r_n <= 0) admissibility needs
+    r_t >= rt_s, impossible when rt_s > 0 unless r_n = 0; symmetrically s = -1
+    is impossible when rt_s < 0. So once stick fails, s = -sign(rt_s) is the
+    only sliding case that can hold, and for W_nn - s mu W_nt > 0 the 2x2
+    problem with b_n < 0 has a solution (the one :func:`local_solve` finds on
+    its first try; tested against it). Where that denominator is not positive
+    (mu |W_nt| >= W_nn: a very thin lever, e.g. a triangle's corner at mu >= 1),
+    :func:`local_solve` decides. The selections compile to conditional moves:
+    no branch to mispredict between stick and slide.
+    """
+    rn_s = -(inn * bn + int_ * bt)
+    rt_s = -(int_ * bn + itt * bt)
+    lim = mu * rn_s
+    stick = (rn_s >= 0.0) & (rt_s <= lim) & (rt_s >= -lim)
+    back = rt_s > 0.0  # sliding with r_t = +mu r_n (s = -1)
+    g = gm if back else gp
+    if g <= 0.0 and not stick and bn < 0.0:
+        return local_solve(wnn, wtt, wnt, bn, bt, mu)
+    rn_l = -bn * g
+    rt_l = mu * rn_l if back else -mu * rn_l
+    rn1 = rn_s if stick else rn_l
+    rt1 = rt_s if stick else rt_l
+    if bn >= 0.0:
+        rn1 = 0.0
+        rt1 = 0.0
+    return rn1, rt1
+
+
 @njit(cache=True)
 def prepare(
     n_c, order, c_i, c_j, c_x, c_y, c_nx, c_ny, c_gap,
@@ -702,7 +763,8 @@ def nlgs(
     r_n = max(0, -b_n/W_nn) is then exact whatever W_nt), no friction work.
 
     coupled: some point may have W_nt != 0 (polygons), so the exact 2x2
-    :func:`local_solve` is used; otherwise (disks and walls: W_nt = 0, the arm
+    solve is used (:func:`local_solve_factored`, the blocks factored once per
+    solve by :func:`factor_blocks`); otherwise (disks and walls: W_nt = 0, the arm
     is parallel to n) the exact solution is the branchless
     r_n = max(0, -b_n/W_nn), r_t = clip(-b_t/W_tt, -mu r_n, mu r_n).
 
@@ -883,7 +945,8 @@ def nlgs_flat(
     r_n = max(0, -b_n/W_nn) is then exact whatever W_nt), no friction work.
 
     coupled: some point may have W_nt != 0 (polygons), so the exact 2x2
-    :func:`local_solve` is used; otherwise (disks and walls: W_nt = 0, the arm
+    solve is used (:func:`local_solve_factored`, the blocks factored once per
+    solve by :func:`factor_blocks`); otherwise (disks and walls: W_nt = 0, the arm
     is parallel to n) the exact solution is the branchless
     r_n = max(0, -b_n/W_nn), r_t = clip(-b_t/W_tt, -mu r_n, mu r_n).
 
@@ -900,6 +963,9 @@ def nlgs_flat(
     # the max norm's terms come from a pass after the sweep (_max_norm_terms)
     rn_prev = np.empty(n_c if norm == 1 else 0)
     rt_prev = np.empty(n_c if norm == 1 else 0)
+    m = n_c if coupled else 0
+    inn, int_, itt, gp, gm = np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+    factor_blocks(m, c_wnn, c_wtt, c_wnt, c_mu, inn, int_, itt, gp, gm)
     while it < max_iter:
         it += 1
         sum_d = 0.0
@@ -929,7 +995,9 @@ def nlgs_flat(
             bn = un - wnn * rn0 - wnt * rt0 + c_bias[k]
             bt = ut - wnt * rn0 - wtt * rt0
             if coupled:
-                rn1, rt1 = local_solve(wnn, wtt, wnt, bn, bt, c_mu[k])
+                rn1, rt1 = local_solve_factored(
+                    wnn, wtt, wnt, bn, bt, c_mu[k], inn[k], int_[k], itt[k], gp[k], gm[k]
+                )
             else:
                 rn1 = max(0.0, -bn / wnn)
                 lim = c_mu[k] * rn1
@@ -1004,7 +1072,9 @@ def nlgs_flat(
             bn = un - wnn * rn0 - wnt * rt0 + c_bias[k]
             bt = ut - wnt * rn0 - wtt * rt0
             if coupled:
-                rn1, rt1 = local_solve(wnn, wtt, wnt, bn, bt, c_mu[k])
+                rn1, rt1 = local_solve_factored(
+                    wnn, wtt, wnt, bn, bt, c_mu[k], inn[k], int_[k], itt[k], gp[k], gm[k]
+                )
             else:
                 rn1 = max(0.0, -bn / wnn)
                 lim = c_mu[k] * rn1

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cdsim.solver import local_solve
+from cdsim.solver import factor_blocks, local_solve, local_solve_factored
 
 
 def _random_block(rng, coupling):
@@ -41,6 +41,31 @@ def test_local_solution_satisfies_signorini_and_coulomb(coupling):
             assert rt * ut <= scale
             kinds.add("slide")
     assert kinds >= {"open", "stick", "slide"} if coupling == 0.0 else kinds >= {"open", "slide"}
+
+
+@pytest.mark.parametrize("coupling", [0.0, 0.5, 0.95])
+def test_factored_solve_equals_the_enumerated_one(coupling):
+    """local_solve_factored (one sliding case, reciprocals) gives local_solve's answer."""
+    rng = np.random.default_rng(5)
+    n = 6000
+    blocks = np.array([_random_block(rng, coupling) for _ in range(n)])
+    wnn, wtt, wnt = (np.ascontiguousarray(blocks[:, c]) for c in range(3))
+    mu = rng.choice([0.0, 0.1, 0.4, 1.0, 3.0], size=n)
+    f = [np.empty(n) for _ in range(5)]
+    factor_blocks(n, wnn, wtt, wnt, mu, *f)
+    thin = 0  # mu |W_nt| >= W_nn: the factored solve defers to local_solve
+    kinds = set()
+    for k in range(n):
+        bn, bt = rng.normal(size=2)
+        args = (wnn[k], wtt[k], wnt[k], bn, bt, mu[k])
+        rn, rt = local_solve(*args)
+        rn_f, rt_f = local_solve_factored(*args, *(a[k] for a in f))
+        scale = 1e-12 * (1 + abs(bn) + abs(bt)) / min(wnn[k], wtt[k])
+        assert abs(rn_f - rn) <= scale and abs(rt_f - rt) <= scale, (k, args)
+        thin += min(f[3][k], f[4][k]) < 0.0
+        kinds.add("open" if rn == 0 else "stick" if abs(rt) < mu[k] * rn * (1 - 1e-9) else "slide")
+    assert kinds == {"open", "stick", "slide"}
+    assert (thin > 0) == (coupling > 0.3)
 
 
 def test_bare_clip_is_wrong_when_wnt_is_not_zero():
