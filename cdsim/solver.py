@@ -694,6 +694,17 @@ def _residual(sums, n_c, norm):
     sum_r = ((sums[0, 1] + sums[1, 1]) + sums[2, 1]) + sums[3, 1]
     sum_abs_r = ((sums[0, 2] + sums[1, 2]) + sums[2, 2]) + sums[3, 2]
     max_d = max(max(max(sums[0, 3], sums[1, 3]), sums[2, 3]), sums[3, 3])
+    return _norm_value(sum_d, sum_r, sum_abs_r, max_d, n_c, norm)
+
+
+@njit(cache=True)
+def _norm_value(sum_d, sum_r, sum_abs_r, max_d, n_c, norm):
+    """(residual, stop) of a sweep from its norm terms (scalars in, scalars out).
+
+    quad (norm 0) = sqrt(sum |W dr|^2 / sum |W r|^2); max (norm 1) =
+    max |W dr| / mean |W r| (max_d is max |W dr|^2). stop without a residual
+    when every impulse is zero (nothing to converge).
+    """
     if sum_r <= 0.0:
         return 0.0, True
     if norm == 0:
@@ -1129,15 +1140,8 @@ def nlgs_flat(
             sum_r += r2
         if norm == 1:
             max_d, sum_abs_r = _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev)
-        if sum_r <= 0.0:
-            res = 0.0
-            converged = True
-            break
-        if norm == 0:
-            res = math.sqrt(sum_d / sum_r)
-        else:
-            res = math.sqrt(max_d) * n_c / sum_abs_r
-        if res < tol:
+        res, empty = _norm_value(sum_d, sum_r, sum_abs_r, max_d, n_c, norm)
+        if empty or res < tol:
             converged = True
             break
     return it, res, converged
@@ -1320,15 +1324,8 @@ def nlgs_disks(
             sum_r += (wnn * rn1) ** 2
         if norm == 1:
             max_d, sum_abs_r = _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev)
-        if sum_r <= 0.0:
-            res = 0.0
-            converged = True
-            break
-        if norm == 0:
-            res = math.sqrt(sum_d / sum_r)
-        else:
-            res = math.sqrt(max_d) * n_c / sum_abs_r
-        if res < tol:
+        res, empty = _norm_value(sum_d, sum_r, sum_abs_r, max_d, n_c, norm)
+        if empty or res < tol:
             converged = True
             break
     return it, res, converged
