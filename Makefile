@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint quick reproduce bench bench-accuracy bench-skip bench-threads stress clean
+.PHONY: install demo test lint quick reproduce reproduce-pentagons reproduce-disks bench bench-accuracy bench-skip bench-threads stress clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -39,13 +39,21 @@ quick: $(STAMP)
 	$(BIN)/cdsim analyze runs/small-pentagons.h5
 	$(BIN)/cdsim figures runs/small-pentagons.h5 runs/small-disks.h5 -o runs/small-figures
 
-## make reproduce: S1 and S2 at full size (hours), then analysis and figures; resumable
+## make reproduce: S1 and S2 at full size (hours), both at once (one core each), then
+## analysis and figures; resumable (run it again after an interruption)
 reproduce: $(STAMP)
-	if [ -f runs/pentagons.h5 ]; then $(BIN)/cdsim run configs/pentagons.yaml --resume; else $(BIN)/cdsim run configs/pentagons.yaml; fi
-	if [ -f runs/disks.h5 ]; then $(BIN)/cdsim run configs/disks.yaml --resume; else $(BIN)/cdsim run configs/disks.yaml; fi
+	mkdir -p runs
+	$(MAKE) -j2 --no-print-directory reproduce-pentagons reproduce-disks
 	$(BIN)/cdsim analyze runs/pentagons.h5
 	$(BIN)/cdsim analyze runs/disks.h5
 	$(BIN)/cdsim figures runs/pentagons.h5 runs/disks.h5 -o runs/figures
+
+# one sample: a new run, or --resume of an interrupted one; progress in runs/NAME.log
+reproduce-pentagons reproduce-disks: reproduce-%: $(STAMP)
+	@echo "configs/$*.yaml -> runs/$*.h5 (progress: tail -f runs/$*.log)"
+	@if [ -f runs/$*.h5 ]; then $(BIN)/cdsim run configs/$*.yaml --resume >> runs/$*.log 2>&1; \
+	else $(BIN)/cdsim run configs/$*.yaml > runs/$*.log 2>&1; fi \
+	|| { tail -n 5 runs/$*.log; exit 1; }
 
 bench: $(STAMP)
 	$(BIN)/python scripts/bench_engine.py
