@@ -7,6 +7,12 @@ and the estimated time of the whole biaxial stage at the config's dt (to eq = un
 from the mean height reduction e1 ~ eq / 1.5 assumed for a dilatant packing).
 
     python scripts/bench_fullsize.py configs/disks.yaml runs/disks.h5 --steps 30
+    python scripts/bench_fullsize.py configs/disks.yaml runs/disks.h5 --record 100 --stages
+
+--record K starts from record K (default: the last); a record of the shear stage
+restarts the biaxial stage from that state, which is what the shear's steps cost.
+--stages also times each named stage of `simulate.step` (the same calls, in the same
+order) and prints where a step's time goes.
 """
 
 from __future__ import annotations
@@ -17,7 +23,7 @@ import time
 
 import numpy as np
 
-from cdsim import read_run
+from cdsim import read_run, simulate
 from cdsim.config import load_config
 from cdsim.run import build_scene, restore_state
 from cdsim.simulate import step
@@ -30,6 +36,7 @@ def main() -> None:
     ap.add_argument("run")
     ap.add_argument("--record", type=int, default=-1)
     ap.add_argument("--steps", type=int, default=30)
+    ap.add_argument("--stages", action="store_true", help="time each stage of a step")
     a = ap.parse_args()
     cfg = load_config(a.config)
     scene = build_scene(cfg)
@@ -42,14 +49,33 @@ def main() -> None:
     start_stage(model, scene.data, "biaxial", st, shear.velocity)
     data = scene.data
     times, its, ncs = [], [], []
+    # simulate.step's stages, in its order (timed one by one with --stages)
+    stages = (simulate.predict, simulate.detect, simulate.prepare, simulate.free_velocity,
+              simulate.solve, simulate.integrate, simulate.enforce_wall_modes)  # fmt: skip
+    split = {f.__name__: [] for f in (set_box_forces, *stages)}
     for _ in range(a.steps + 1):
-        set_box_forces(model, data, shear.confining_stress)
         t0 = time.perf_counter()
-        step(model, data)
+        set_box_forces(model, data, shear.confining_stress)
+        split["set_box_forces"].append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        if a.stages:
+            for f in stages:
+                t1 = time.perf_counter()
+                f(model, data)
+                split[f.__name__].append(time.perf_counter() - t1)
+            data.time += model.dt
+            data.step += 1
+        else:
+            step(model, data)
         times.append(time.perf_counter() - t0)
         its.append(data.iterations)
         ncs.append(data.contacts.count)
     times, its, ncs = np.array(times[1:]), np.array(its[1:]), np.array(ncs[1:])
+    if a.stages:
+        total = sum(float(np.sum(v[1:])) for v in split.values())
+        for name, v in split.items():
+            t = np.array(v[1:])
+            print(f"  {name:20s} {1e3 * t.mean():8.3f} ms/step  {100 * t.sum() / total:5.1f} %")
     width, height = box_dimensions(data)
     eq = shear.until.eq or 0.4
     e1 = eq / 1.5
