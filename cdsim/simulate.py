@@ -332,8 +332,9 @@ def solve(model: Model, data: Data) -> None:
                        model.n_bodies)  # fmt: skip
     order = work.order[:nc]
     prev = np.argsort(data.contact_key, kind="stable")
-    solver.warm_start(key[order], nc, data.contact_key[prev], data.contact_rn[prev],
-                      data.contact_rt[prev], work.rn, work.rt)  # fmt: skip
+    new_key = key[order]
+    solver.warm_start(new_key, nc, np.argsort(new_key, kind="stable"), data.contact_key[prev],
+                      data.contact_rn[prev], data.contact_rt[prev], work.rn, work.rt)  # fmt: skip
     args_c = (nc, work.i, work.j, work.nx, work.ny, work.cni, work.cti, work.cnj, work.ctj)
     args_v = _gather_bodies(model, data, work)
     args_w = (data.wall_vx, data.wall_vy, model.wall_nx, model.wall_ny, model.wall_inv_mass)

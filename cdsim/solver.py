@@ -243,16 +243,29 @@ def prepare(
 
 
 @njit(cache=True)
-def warm_start(new_key, n_new, old_key_sorted, old_rn_sorted, old_rt_sorted, out_rn, out_rt):
-    """Impulses of the previous step for matching keys, zero for new points; returns matches."""
+def warm_start(
+    new_key, n_new, new_rank, old_key_sorted, old_rn_sorted, old_rt_sorted, out_rn, out_rt
+):  # fmt: skip
+    """Impulses of the previous step for matching keys, zero for new points; returns matches.
+
+    new_key (n_new,) in sweep order, new_rank (n_new,) the indices that sort it
+    ascending; old_key_sorted (m,) ascending with its impulses. One merge pass
+    over both sorted sequences, O(n_new + m) (a binary search per point cost
+    65 ns each at 20000 points: 1.3 ms a step, more than the sweeps of a
+    quasi-static shear step need); equal keys get the first old match, as
+    np.searchsorted would give.
+    """
     m = old_key_sorted.size
     hits = 0
-    for k in range(n_new):
+    p = 0
+    for a in range(n_new):
+        k = new_rank[a]
         key = new_key[k]
-        pos = np.searchsorted(old_key_sorted, key)
-        if pos < m and old_key_sorted[pos] == key:
-            out_rn[k] = old_rn_sorted[pos]
-            out_rt[k] = old_rt_sorted[pos]
+        while p < m and old_key_sorted[p] < key:
+            p += 1
+        if p < m and old_key_sorted[p] == key:
+            out_rn[k] = old_rn_sorted[p]
+            out_rt[k] = old_rt_sorted[p]
             hits += 1
         else:
             out_rn[k] = 0.0

@@ -202,3 +202,25 @@ def test_relaxed_disk_kernel_converges_to_the_local_laws(relax):
     assert np.all(np.abs(ut[stick]) < 1e-6 * uscale)  # inside: no slip
     slide = (~stick) & (r_n > 1e-6 * rscale) & (np.abs(ut) > 1e-6 * uscale)
     assert np.all(np.sign(r_t[slide]) == -np.sign(ut[slide]))  # friction opposes slip
+
+
+def test_warm_start_matches_keys_as_a_lookup_does():
+    """The merge-pass warm start gives each key its old impulse, or zero when it is new."""
+    from cdsim.solver import warm_start
+
+    rng = np.random.default_rng(2)
+    old = rng.choice(10**9, size=5000, replace=False).astype(np.int64)
+    old_rn, old_rt = rng.random(5000), rng.normal(size=5000)
+    kept = rng.choice(old, size=3000, replace=False)
+    fresh = rng.choice(np.arange(10**9, 2 * 10**9), size=1500, replace=False)
+    new = rng.permutation(np.concatenate([kept, fresh])).astype(np.int64)
+    srt = np.argsort(old)
+    rn = np.full(new.size + 7, np.nan)
+    rt = np.full(new.size + 7, np.nan)
+    hits = warm_start(new, new.size, np.argsort(new, kind="stable"), old[srt], old_rn[srt],
+                      old_rt[srt], rn, rt)  # fmt: skip
+    lookup = {int(k): (a, b) for k, a, b in zip(old, old_rn, old_rt)}
+    want = np.array([lookup.get(int(k), (0.0, 0.0)) for k in new])
+    assert hits == 3000
+    assert np.array_equal(rn[: new.size], want[:, 0]) and np.array_equal(rt[: new.size], want[:, 1])
+    assert np.all(np.isnan(rn[new.size :]))  # nothing written past n_new
