@@ -204,12 +204,82 @@ def _vertex_polygon(wx, wy, p, vx, vy, mx, my, cx, cy, ap, ns, r):
 
 
 @njit(cache=True)
+def polygon_frames(
+    body_index, n_idx, body_x, body_y, body_angle, body_radius, body_sides,
+    out_vx, out_vy, out_mx, out_my,
+):  # fmt: skip
+    """Vertices and edge normals of polygons body_index[:n_idx], once per detection.
+
+    Shapes: body_index (>= n_idx,) int; body_* (n_bodies,); out_* (n_bodies,
+    MAX_SIDES). Row b of out_vx/out_vy gets the vertices c + R u_k and of
+    out_mx/out_my the outward edge normals m_k = rot(u_k, pi/n) (edge k joins
+    vertices k and k+1), u_k = rot(u_0, 2 pi k/n) by a rotation recurrence from
+    u_0 = (cos angle, sin angle): two trig calls a body, where computing them in
+    :func:`polygon_polygon_framed` for each pair cost two per body and pair.
+    Bodies with fewer than 3 or more than MAX_SIDES sides are left untouched.
+    """
+    for k in range(n_idx):
+        b = body_index[k]
+        n = body_sides[b]
+        if n < 3 or n > MAX_SIDES:
+            continue
+        x = body_x[b]
+        y = body_y[b]
+        r = body_radius[b]
+        cs = _TRIG[n, 0]
+        ss = _TRIG[n, 1]
+        ch = _TRIG[n, 2]
+        sh = _TRIG[n, 3]
+        ux = math.cos(body_angle[b])
+        uy = math.sin(body_angle[b])
+        for v in range(n):
+            out_vx[b, v] = x + r * ux
+            out_vy[b, v] = y + r * uy
+            out_mx[b, v] = ux * ch - uy * sh
+            out_my[b, v] = ux * sh + uy * ch
+            t = ux * cs - uy * ss
+            uy = ux * ss + uy * cs
+            ux = t
+
+
+@njit(cache=True)
 def polygon_polygon(
     pair_i, pair_j, n_pairs, body_x, body_y, body_angle, body_radius, body_sides, alert,
     out_i, out_j, out_kind, out_slot, out_fa, out_fb, out_x, out_y, out_nx, out_ny, out_gap,
     start,
 ):  # fmt: skip
+    """Contact points of polygon pairs: :func:`polygon_frames` then :func:`polygon_polygon_framed`.
+
+    The same arguments and results as the framed kernel, with the frames of every
+    body of at least 3 sides computed here (a caller detecting every step keeps
+    the frame arrays and calls the two kernels itself).
+    """
+    nb = body_x.shape[0]
+    fvx = np.empty((nb, MAX_SIDES))
+    fvy = np.empty((nb, MAX_SIDES))
+    fmx = np.empty((nb, MAX_SIDES))
+    fmy = np.empty((nb, MAX_SIDES))
+    idx = np.arange(nb)
+    polygon_frames(idx, nb, body_x, body_y, body_angle, body_radius, body_sides, fvx, fvy, fmx,
+                   fmy)  # fmt: skip
+    return polygon_polygon_framed(
+        pair_i, pair_j, n_pairs, body_x, body_y, body_radius, body_sides, fvx, fvy, fmx, fmy,
+        alert, out_i, out_j, out_kind, out_slot, out_fa, out_fb, out_x, out_y, out_nx, out_ny,
+        out_gap, start,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def polygon_polygon_framed(
+    pair_i, pair_j, n_pairs, body_x, body_y, body_radius, body_sides,
+    frame_vx, frame_vy, frame_mx, frame_my, alert,
+    out_i, out_j, out_kind, out_slot, out_fa, out_fb, out_x, out_y, out_nx, out_ny, out_gap,
+    start,
+):  # fmt: skip
     """Contact points of polygon pairs (pair_i[k], pair_j[k]), k < n_pairs.
+
+    frame_* (n_bodies, MAX_SIDES): the bodies' vertices and edge normals
+    (:func:`polygon_frames` on the same configuration).
 
     Shapes: pair_i, pair_j (>= n_pairs,) int; body_* (n_bodies,); out_* (capacity,).
     Per pair whose gap is below ``alert`` (see the module docstring): two edge-edge
@@ -220,7 +290,7 @@ def polygon_polygon(
     apart or more are skipped. Returns the new count or -1 on overflow. Raises
     ValueError for a body with fewer than 3 or more than MAX_SIDES sides.
 
-    Cost: vertices and normals by rotation recurrences (2 trig calls a body), SAT
+    Cost: vertices and normals read from the frames (no trig call per pair), SAT
     starting from the face most facing the other centre, with faces whose upper
     bound ``(c_q - c_p).m - apothem_p - apothem_q`` cannot beat the best skipped
     and an early exit as soon as one axis separates by ``alert`` or more; the other
@@ -256,25 +326,15 @@ def polygon_polygon(
                 raise ValueError("polygon_polygon: a body has < 3 or > MAX_SIDES sides")
             x = body_x[b]
             y = body_y[b]
-            r = body_radius[b]
-            cs = _TRIG[n, 0]
-            ss = _TRIG[n, 1]
-            ch = _TRIG[n, 2]
-            sh = _TRIG[n, 3]
             cx[p] = x
             cy[p] = y
-            ap[p] = r * ch
+            ap[p] = body_radius[b] * _TRIG[n, 2]  # apothem R cos(pi/n)
             ns[p] = n
-            ux = math.cos(body_angle[b])
-            uy = math.sin(body_angle[b])
             for v in range(n):
-                vx[p, v] = x + r * ux
-                vy[p, v] = y + r * uy
-                mx[p, v] = ux * ch - uy * sh
-                my[p, v] = ux * sh + uy * ch
-                t = ux * cs - uy * ss
-                uy = ux * ss + uy * cs
-                ux = t
+                vx[p, v] = frame_vx[b, v]
+                vy[p, v] = frame_vy[b, v]
+                mx[p, v] = frame_mx[b, v]
+                my[p, v] = frame_my[b, v]
         # SAT: best = max over faces f of polygon p of min_v (V_q[v] - V_p[f]).m_f
         best = -np.inf
         ref = 0
@@ -598,14 +658,19 @@ def polygon_wall(
         r = body_radius[b]
         cs = _TRIG[n, 0]
         ss = _TRIG[n, 1]
-        ca = math.cos(body_angle[b])
-        sa = math.sin(body_angle[b])
+        ca = 0.0
+        sa = 0.0
+        near = False  # the orientation's trig only for a body that reaches a wall
         for w in range(n_walls):
             wnx = wall_nx[w]
             wny = wall_ny[w]
             dc = (x - wall_px[w]) * wnx + (y - wall_py[w]) * wny
             if dc - r >= alert:
                 continue
+            if not near:
+                ca = math.cos(body_angle[b])
+                sa = math.sin(body_angle[b])
+                near = True
             ux = ca
             uy = sa
             for v in range(n):

@@ -122,6 +122,9 @@ class Data:
     list_valid: bool = False
     list_builds: int = 0
     scratch: object = None  # solver scratch arrays (not state; never saved)
+    # (4, n, MAX_SIDES) detection scratch: vertices x, y and edge normals x, y of the
+    # polygons on the predicted configuration (collide_polygon.polygon_frames; not state)
+    polygon_frame: np.ndarray = field(default_factory=lambda: np.zeros((4, 0, 0)))
 
 
 def wall_inverse_mass(mode: np.ndarray, mass: np.ndarray) -> np.ndarray:

@@ -150,10 +150,16 @@ def _narrow_phase(model: Model, data: Data, buf: ContactBuffer, alert: float) ->
     if model.has_polygons:
         from . import collide_polygon as cp
 
+        f = data.polygon_frame
+        if f.shape[1] != model.n_bodies:
+            f = data.polygon_frame = np.zeros((4, model.n_bodies, cp.MAX_SIDES))
+        idx = model.polygon_index
+        cp.polygon_frames(idx, idx.size, data.body_x, data.body_y, data.body_angle,
+                          model.body_radius, model.body_sides, f[0], f[1], f[2], f[3])  # fmt: skip
         p = data.pairs_pp
-        c = cp.polygon_polygon(
-            p[0], p[1], p.shape[1], data.body_x, data.body_y, data.body_angle,
-            model.body_radius, model.body_sides, alert, *out, c,
+        c = cp.polygon_polygon_framed(
+            p[0], p[1], p.shape[1], data.body_x, data.body_y, model.body_radius,
+            model.body_sides, f[0], f[1], f[2], f[3], alert, *out, c,
         )  # fmt: skip
         if c < 0:
             return c

@@ -728,3 +728,35 @@ def test_polygon_disk_random_against_oracle_and_overflow():
 def test_bad_sides_raise():
     with pytest.raises(ValueError):
         run_pp([(0.0, 0.0, 0.0, 1.0, 5), (1.0, 0.0, 0.0, 1.0, 0)], [(0, 1)], alert=0.1)
+
+
+def test_polygon_frames_are_the_polygons_vertices_and_outward_edge_normals():
+    """Row b: vertices at R from the centre, unit normals with m_k.(v - c) = apothem on
+    both ends of edge k, consecutive vertices 2 pi / n apart, vertex 0 at the angle."""
+    from cdsim.collide_polygon import MAX_SIDES, polygon_frames
+
+    rng = np.random.default_rng(3)
+    n = 40
+    sides = rng.integers(3, MAX_SIDES + 1, size=n)
+    sides[::7] = 0  # disks: rows left untouched
+    x, y = rng.normal(size=n), rng.normal(size=n)
+    ang = rng.uniform(-10, 10, n)
+    rad = rng.uniform(0.01, 0.05, n)
+    f = np.full((4, n, MAX_SIDES), np.nan)
+    idx = np.arange(n)
+    polygon_frames(idx, n, x, y, ang, rad, sides, f[0], f[1], f[2], f[3])
+    for b in range(n):
+        k = sides[b]
+        if k == 0:
+            assert np.all(np.isnan(f[:, b]))
+            continue
+        vx, vy, mx, my = (f[c, b, :k] for c in range(4))
+        assert np.allclose(np.hypot(vx - x[b], vy - y[b]), rad[b], rtol=1e-12)
+        assert np.allclose(np.hypot(mx, my), 1.0, rtol=1e-12)
+        apothem = rad[b] * np.cos(np.pi / k)
+        nxt = np.roll(np.arange(k), -1)
+        for ends in (np.arange(k), nxt):
+            assert np.allclose(mx * (vx[ends] - x[b]) + my * (vy[ends] - y[b]), apothem, rtol=1e-9)
+        phase = np.arctan2(vy - y[b], vx - x[b]) - (ang[b] + 2 * np.pi * np.arange(k) / k)
+        assert np.allclose(np.angle(np.exp(1j * phase)), 0.0, atol=1e-9)
+        assert np.all(np.isnan(f[:, b, k:]))  # past the polygon's sides: untouched
