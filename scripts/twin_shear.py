@@ -1,0 +1,101 @@
+"""The chaos floor at full size: the shear of a run, rerun from a perturbed start.
+
+Restores the state that ended the compaction stage of RUN.h5 (the start of its
+shear: the last compaction record), moves every grain by ``--eps`` x its
+diameter (random, seeded), runs the config's biaxial stage with the same
+settings and records every ``every`` steps, and compares q/p (from the wall
+stresses, the steps table's ``q_over_p_walls``) point by point in strain with
+the run's own shear records: RMS over the whole shear and the residual-state
+error |mean - mean_run| over the last third of the eq range (bench_accuracy's
+definitions). The twin differs from the run by a perturbation far below any
+physical or numerical tolerance, so its distance to the run is the floor below
+which no setting's error can be resolved at this size (issue 6's 0.005
+criterion).
+
+    python scripts/twin_shear.py configs/disks.yaml runs/disks.h5            # ~ the shear's time
+    python scripts/twin_shear.py configs/disks.yaml runs/disks.h5 --eps 1e-8 --seed 2
+
+Prints the two errors and writes the twin's curve to bench-results/twin_<name>_<seed>.csv.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cdsim import read_run
+from cdsim.config import load_config
+from cdsim.run import build_scene, restore_state
+from cdsim.stages import StageState, run_stage, stage_model, start_stage
+
+RESIDUAL_FRACTION = 1.0 / 3.0  # the residual state: the last third of the eq range
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("config")
+    ap.add_argument("run")
+    ap.add_argument("--eps", type=float, default=1e-8, help="perturbation / diameter")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--out", type=Path, default=Path("bench-results"))
+    a = ap.parse_args()
+    cfg = load_config(a.config)
+    si, shear = next((k, s) for k, s in enumerate(cfg.stages) if s.kind == "biaxial")
+    scene = build_scene(cfg)
+    data = scene.data
+    with read_run(a.run) as run:
+        steps = run.steps
+        comp = np.flatnonzero((steps["stage_index"] < si).to_numpy())
+        ref = steps[steps["stage_index"] == si]
+        restore_state(data, run.state(int(comp[-1])))
+    ref_eq = ref["eq"].to_numpy()
+    ref_qp = ref["q_over_p_walls"].to_numpy()
+    rng = np.random.default_rng(a.seed)
+    d = 2.0 * scene.model.body_radius
+    data.body_x += a.eps * d * rng.standard_normal(d.size)
+    data.body_y += a.eps * d * rng.standard_normal(d.size)
+    state = StageState(index=si)
+    smodel = stage_model(scene.model, "biaxial", scene.wall_mass, 0)
+    start_stage(smodel, data, "biaxial", state, shear.velocity)
+    rows: list[tuple[int, float, float]] = []
+    t0 = time.perf_counter()
+    run_stage(
+        scene.model, data, name=shear.name, kind="biaxial", state=state,
+        every=shear.every or cfg.output.every,
+        on_record=lambda p, _s: rows.append((p.step, p.eq, p.q_over_p_walls)),
+        confining_stress=shear.confining_stress or 0.0, velocity=shear.velocity or 0.0,
+        max_duration=shear.max_duration, until_eq=shear.until.eq if shear.until else None,
+        until_e1=shear.until.e1 if shear.until else None,
+        mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass,
+    )  # fmt: skip
+    wall = time.perf_counter() - t0
+    eq = np.array([r[1] for r in rows])
+    qp = np.array([r[2] for r in rows])
+    grid = ref_eq[(ref_eq >= max(eq.min(), 0.0)) & (ref_eq <= eq.max())]
+    twin = np.interp(grid, eq, qp)
+    mine = np.interp(grid, ref_eq, ref_qp)
+    rms = float(np.sqrt(np.mean((twin - mine) ** 2)))
+    top = grid.max()
+    late = grid >= top * (1.0 - RESIDUAL_FRACTION)
+    res_err = abs(float(twin[late].mean() - mine[late].mean()))
+    a.out.mkdir(parents=True, exist_ok=True)
+    path = a.out / f"twin_{cfg.name}_{a.seed}.csv"
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["step", "eq", "q_over_p_walls"])
+        w.writerows(rows)
+    print(
+        f"{cfg.name}: twin (eps {a.eps:g} d, seed {a.seed}) against the run, {len(grid)} points "
+        f"in eq [{grid.min():.3f}, {top:.3f}]: q/p(walls) RMS {rms:.4f}, residual-state "
+        f"(eq >= {top * (1 - RESIDUAL_FRACTION):.3f}) error {res_err:.4f}, mean "
+        f"{mine[late].mean():.4f} (run) {twin[late].mean():.4f} (twin); {wall / 60:.1f} min; "
+        f"wrote {path}"
+    )
+
+
+if __name__ == "__main__":
+    main()
