@@ -14,6 +14,12 @@ criterion).
 
     python scripts/twin_shear.py configs/disks.yaml runs/disks.h5            # ~ the shear's time
     python scripts/twin_shear.py configs/disks.yaml runs/disks.h5 --eps 1e-8 --seed 2
+    python scripts/twin_shear.py configs/disks.yaml runs/disks.h5 --eps 0 --dt 2e-3
+
+With --dt or --tolerance the rerun is a variant of the settings instead (use --eps 0):
+its distance to the run, set against the twin's, says whether that setting changes the
+curve by more than chaos does at this size (the stored impulses are scaled by the dt
+ratio so the warm start stays an impulse per step).
 
 Prints the two errors and writes the twin's curve to bench-results/twin_<name>_<seed>.csv.
 """
@@ -22,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import time
 from pathlib import Path
 
@@ -41,6 +48,8 @@ def main() -> None:
     ap.add_argument("run")
     ap.add_argument("--eps", type=float, default=1e-8, help="perturbation / diameter")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--dt", type=float, help="time step of the rerun (default: the config's)")
+    ap.add_argument("--tolerance", type=float, help="NLGS tolerance of the rerun")
     ap.add_argument("--out", type=Path, default=Path("bench-results"))
     a = ap.parse_args()
     cfg = load_config(a.config)
@@ -58,13 +67,20 @@ def main() -> None:
     d = 2.0 * scene.model.body_radius
     data.body_x += a.eps * d * rng.standard_normal(d.size)
     data.body_y += a.eps * d * rng.standard_normal(d.size)
+    base = scene.model
+    if a.dt or a.tolerance:
+        base = dataclasses.replace(
+            base, dt=a.dt or base.dt, tolerance=a.tolerance or base.tolerance
+        )
+        data.contact_rn = data.contact_rn * (base.dt / scene.model.dt)
+        data.contact_rt = data.contact_rt * (base.dt / scene.model.dt)
     state = StageState(index=si)
-    smodel = stage_model(scene.model, "biaxial", scene.wall_mass, 0)
+    smodel = stage_model(base, "biaxial", scene.wall_mass, 0)
     start_stage(smodel, data, "biaxial", state, shear.velocity)
     rows: list[tuple[int, float, float]] = []
     t0 = time.perf_counter()
     run_stage(
-        scene.model, data, name=shear.name, kind="biaxial", state=state,
+        base, data, name=shear.name, kind="biaxial", state=state,
         every=shear.every or cfg.output.every,
         on_record=lambda p, _s: rows.append((p.step, p.eq, p.q_over_p_walls)),
         confining_stress=shear.confining_stress or 0.0, velocity=shear.velocity or 0.0,
@@ -83,13 +99,19 @@ def main() -> None:
     late = grid >= top * (1.0 - RESIDUAL_FRACTION)
     res_err = abs(float(twin[late].mean() - mine[late].mean()))
     a.out.mkdir(parents=True, exist_ok=True)
-    path = a.out / f"twin_{cfg.name}_{a.seed}.csv"
+    tag = (
+        f"{a.seed}"
+        + (f"_dt{a.dt:g}" if a.dt else "")
+        + (f"_tol{a.tolerance:g}" if a.tolerance else "")
+    )
+    path = a.out / f"twin_{cfg.name}_{tag}.csv"
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["step", "eq", "q_over_p_walls"])
         w.writerows(rows)
     print(
-        f"{cfg.name}: twin (eps {a.eps:g} d, seed {a.seed}) against the run, {len(grid)} points "
+        f"{cfg.name}: rerun (eps {a.eps:g} d, seed {a.seed}, dt {base.dt:g}, tolerance "
+        f"{base.tolerance:g}) against the run, {len(grid)} points "
         f"in eq [{grid.min():.3f}, {top:.3f}]: q/p(walls) RMS {rms:.4f}, residual-state "
         f"(eq >= {top * (1 - RESIDUAL_FRACTION):.3f}) error {res_err:.4f}, mean "
         f"{mine[late].mean():.4f} (run) {twin[late].mean():.4f} (twin); {wall / 60:.1f} min; "
