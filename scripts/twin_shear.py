@@ -21,7 +21,8 @@ its distance to the run, set against the twin's, says whether that setting chang
 curve by more than chaos does at this size (the stored impulses are scaled by the dt
 ratio so the warm start stays an impulse per step).
 
-Prints the two errors and writes the twin's curve to bench-results/twin_<name>_<seed>.csv.
+Also the largest penetration over the records (rerun and run), over the mean radius.
+Prints the errors and writes the twin's curve to bench-results/twin_<name>_<seed>.csv.
 """
 
 from __future__ import annotations
@@ -61,6 +62,7 @@ def main() -> None:
         comp = np.flatnonzero((steps["stage_index"] < si).to_numpy())
         ref = steps[steps["stage_index"] == si]
         restore_state(data, run.state(int(comp[-1])))
+        ref_pen = max(-min(0.0, float(run.contacts(int(k))["gap"].min())) for k in ref.index)
     ref_eq = ref["eq"].to_numpy()
     ref_qp = ref["q_over_p_walls"].to_numpy()
     rng = np.random.default_rng(a.seed)
@@ -77,18 +79,25 @@ def main() -> None:
     state = StageState(index=si)
     smodel = stage_model(base, "biaxial", scene.wall_mass, 0)
     start_stage(smodel, data, "biaxial", state, shear.velocity)
-    rows: list[tuple[int, float, float]] = []
+    rows: list[tuple[int, float, float, float]] = []
+
+    def record(p, _state) -> None:  # noqa: ANN001
+        gap = float(data.contacts.gap[: p.n_contacts].min(initial=0.0))
+        rows.append((p.step, p.eq, p.q_over_p_walls, -min(0.0, gap)))
+
     t0 = time.perf_counter()
     run_stage(
         base, data, name=shear.name, kind="biaxial", state=state,
         every=shear.every or cfg.output.every,
-        on_record=lambda p, _s: rows.append((p.step, p.eq, p.q_over_p_walls)),
+        on_record=record,
         confining_stress=shear.confining_stress or 0.0, velocity=shear.velocity or 0.0,
         max_duration=shear.max_duration, until_eq=shear.until.eq if shear.until else None,
         until_e1=shear.until.e1 if shear.until else None,
         mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass,
     )  # fmt: skip
     wall = time.perf_counter() - t0
+    rbar = float(np.mean(scene.model.body_radius))
+    pen = max(r[3] for r in rows)
     eq = np.array([r[1] for r in rows])
     qp = np.array([r[2] for r in rows])
     grid = ref_eq[(ref_eq >= max(eq.min(), 0.0)) & (ref_eq <= eq.max())]
@@ -107,14 +116,15 @@ def main() -> None:
     path = a.out / f"twin_{cfg.name}_{tag}.csv"
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["step", "eq", "q_over_p_walls"])
+        w.writerow(["step", "eq", "q_over_p_walls", "penetration"])
         w.writerows(rows)
     print(
         f"{cfg.name}: rerun (eps {a.eps:g} d, seed {a.seed}, dt {base.dt:g}, tolerance "
         f"{base.tolerance:g}) against the run, {len(grid)} points "
         f"in eq [{grid.min():.3f}, {top:.3f}]: q/p(walls) RMS {rms:.4f}, residual-state "
         f"(eq >= {top * (1 - RESIDUAL_FRACTION):.3f}) error {res_err:.4f}, mean "
-        f"{mine[late].mean():.4f} (run) {twin[late].mean():.4f} (twin); {wall / 60:.1f} min; "
+        f"{mine[late].mean():.4f} (run) {twin[late].mean():.4f} (rerun); largest penetration at "
+        f"the records / <R> {pen / rbar:.2e} (run {ref_pen / rbar:.2e}); {wall / 60:.1f} min; "
         f"wrote {path}"
     )
 
