@@ -1197,9 +1197,10 @@ def nlgs_disks(
     from :func:`nlgs_flat`'s form (relax the exact local solution, then
     project) only where the local solution is on the cone's boundary.
 
-    Measured (BENCHMARKS.md, "disk kernel"): 10.4 -> 7.6 ns per point update
-    against :func:`nlgs_flat` with coupled False on the same 1000-disk
-    biaxial state.
+    Measured (BENCHMARKS.md, "the disk kernel"): 10.4 -> 7.6 ns per point
+    update against :func:`nlgs_flat` with coupled False on the same 1000-disk
+    biaxial state (a throwaway interleaved comparison); `make bench-skip`
+    gives 7.5 ns against 13.8 for the polygon kernel on the same points.
     """
     if n_c == 0:
         return 0, 0.0, True
