@@ -73,6 +73,11 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
                                  strain_rate: number > 0, 1/s, rate of   auto
                                    the homothetic first phase (auto:
                                    walls at most 2 % of d_min per step)
+                                 relaxation_time: number >= 0, s: in     0.01
+                                   the homothetic phase the grains'
+                                   velocities relax toward the box's
+                                   homothetic field with this time
+                                   constant (0: off, walls alone)
                                  until: mapping, all keys optional       (defaults)
                                    kinetic_energy: > 0, kinetic energy   1e-6
                                      / (confining_stress x box area)
@@ -130,6 +135,7 @@ DEFAULT_NORM = "quad"
 DEFAULT_RELAXATION = 1.0  # NLGS relaxation factor
 DEFAULT_THREADS = 1  # threads of the NLGS sweep (1 or 2; 2 sweeps in two parts)
 DEFAULT_ISOTROPIC_MAX_DURATION = 20.0  # s
+DEFAULT_RELAXATION_TIME = 0.01  # s, isotropic phase 0: grain velocities toward the homothetic field
 DEFAULT_KINETIC_ENERGY = 1e-6  # kinetic energy / (confining_stress x box area)
 DEFAULT_STRESS_ERROR = 0.01  # relative gap of each wall stress to confining_stress
 DEFAULT_CHECKS = 10  # consecutive checks the criteria must hold
@@ -198,6 +204,7 @@ STAGE_KEYS = {
         "confining_stress",
         "max_duration",
         "strain_rate",
+        "relaxation_time",
         "until",
         "every",
     ),
@@ -306,6 +313,7 @@ class StageSpec:
     until: Until | None = None  # isotropic (always set) and biaxial
     every: int | None = None  # record every n-th step; None: output.every
     strain_rate: float | None = None  # 1/s, isotropic homothetic phase; None: auto
+    relaxation_time: float = DEFAULT_RELAXATION_TIME  # s, isotropic phase 0; 0: off
 
 
 @dataclass(frozen=True)
@@ -824,6 +832,7 @@ def _parse_stage(item: Any, path: str, generated: bool) -> StageSpec:
             confining_stress=s.get("confining_stress", _POSITIVE),
             max_duration=s.get("max_duration", _POSITIVE, DEFAULT_ISOTROPIC_MAX_DURATION),
             strain_rate=s.get("strain_rate", _POSITIVE, None),
+            relaxation_time=s.get("relaxation_time", _NON_NEGATIVE, DEFAULT_RELAXATION_TIME),
             until=_parse_isotropic_until(s),
             every=every,
         )

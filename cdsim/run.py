@@ -463,7 +463,8 @@ def run_config(
                     max_duration=spec.max_duration,
                     until_eq=u.eq if u else None, until_e1=u.e1 if u else None,
                     mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass,
-                    strain_rate=spec.strain_rate, stop_requested=lambda: intr.flag, **iso,
+                    strain_rate=spec.strain_rate, relaxation_time=spec.relaxation_time,
+                    stop_requested=lambda: intr.flag, **iso,
                 )  # fmt: skip
                 if intr.flag and not (stage_state.done and si == len(config.stages) - 1):
                     raise RunInterrupted(

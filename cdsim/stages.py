@@ -17,7 +17,9 @@ bottom (+y), top (-y).
   its aspect ratio while the loose packing densifies (force-driven walls from
   a loose lattice compact the shorter direction much faster: h/l went from 2
   to 2.6). Auto strain_rate: the faster wall moves at most 2 % of the
-  smallest diameter per step. When both stresses exceed 0.9 sigma0, phase 1
+  smallest diameter per step. In this phase the grains' velocities relax toward
+  the homothetic field with time constant ``relaxation_time``
+  (:func:`relax_to_homothetic`). When both stresses exceed 0.9 sigma0, phase 1
   (stress control): the right and top walls carry forces sigma0 x (current
   side length) along their normals, updated every step; in equilibrium the
   fixed walls react sigma0. Equilibrium (documented criterion), tested every
@@ -142,6 +144,29 @@ def auto_strain_rate(model: Model, width: float, height: float) -> float:
     return 0.02 * dmin / model.dt / max(width, height)
 
 
+def relax_to_homothetic(data: Data, width: float, height: float, keep: float) -> None:
+    """Grain velocities relaxed toward the box's homothetic field (isotropic phase 0).
+
+    The field of a box whose left and bottom walls are fixed and whose right and
+    top walls move at vR, vT: v_aff = (vR (x - x_left) / l, vT (y - y_bottom) / h).
+    Each step v <- v_aff + keep (v - v_aff) and omega <- keep omega, with
+    keep = exp(-dt / tau): a drag of time constant tau toward the mean flow of a
+    homothetically shrinking box. Without it the moving walls heat the loose
+    lattice into a granular gas (at full size S1 reached 1.9e3 J, grains as fast
+    as the walls) that takes 1000-2000 sweeps a step to compact; with it the gas
+    stays cold and the packing jams under the walls' push (BENCHMARKS.md,
+    "isotropic compaction"). Only phase 0 is relaxed: the stress-controlled
+    phase 1, where equilibrium is judged, has the undamped dynamics.
+    """
+    vr = data.wall_vx[RIGHT]
+    vt = data.wall_vy[TOP]
+    ax = vr * (data.body_x - data.wall_px[LEFT]) / width
+    ay = vt * (data.body_y - data.wall_py[BOTTOM]) / height
+    data.body_vx[:] = ax + keep * (data.body_vx - ax)
+    data.body_vy[:] = ay + keep * (data.body_vy - ay)
+    data.body_omega[:] *= keep
+
+
 def active_kinetic_energy(model: Model, data: Data) -> float:
     """Kinetic energy (J) of the grains with at least two force-carrying contacts."""
     c = data.contacts
@@ -209,6 +234,7 @@ def run_stage(
     mean_diameter: float = 1.0,
     wall_mass: np.ndarray | None = None,
     strain_rate: float | None = None,
+    relaxation_time: float = 0.0,
     stop_requested: Callable[[], bool] = lambda: False,
 ) -> StageState:
     """Run one stage to its end, or until stop_requested() is true at the end of a step.
@@ -242,6 +268,8 @@ def run_stage(
             else:
                 data.wall_vx[RIGHT] = -rate * width * min(1.0, max(0.02, 1.0 - s_right))
                 data.wall_vy[TOP] = -rate * height * min(1.0, max(0.02, 1.0 - s_top))
+                if relaxation_time > 0.0:
+                    relax_to_homothetic(data, width, height, math.exp(-h / relaxation_time))
         step(model, data)
         state.steps += 1
         stage_time = data.time - state.start_time

@@ -21,7 +21,7 @@ stages:
   - name: compaction
     kind: isotropic
     confining_stress: 1.0e4
-    max_duration: 10.0
+    max_duration: 20.0
     until: {kinetic_energy: 1.0e-6, stress_error: 0.01, checks: 10, check_every: 50}
   - name: shear
     kind: biaxial

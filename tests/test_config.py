@@ -312,7 +312,7 @@ BAD = [
      ["allowed keys: diameter, fraction"]),
     ("sample", "sample.box", 1, "sample.box", ["allowed keys: shape, sides, count, size_classes"]),
     ("sample", "stages[0].velocity", 0.01, "stages[0].velocity",
-     ["unknown key for kind: isotropic", "max_duration, strain_rate, until, every"]),
+     ["unknown key for kind: isotropic", "max_duration, strain_rate, relaxation_time, until, every"]),
     ("sample", "stages[0].until", {"eq": 0.4}, "stages[0].until.eq",
      ["allowed keys: kinetic_energy, stress_error, checks, check_every"]),
     ("sample", "stages[1].until", {"ep": 0.4}, "stages[1].until.ep",
