@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint quick reproduce reproduce-pentagons reproduce-disks bench bench-accuracy bench-skip bench-threads stress clean
+.PHONY: install demo test lint quick reproduce reproduce-pentagons reproduce-disks bench bench-accuracy bench-compaction bench-skip bench-threads stress clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -63,6 +63,9 @@ bench-skip: $(STAMP)
 
 bench-threads: $(STAMP)
 	$(BIN)/python scripts/bench_threads.py
+
+bench-compaction: $(STAMP)
+	$(BIN)/python scripts/bench_compaction.py
 
 bench-accuracy: $(STAMP)
 	$(BIN)/python scripts/bench_accuracy.py

@@ -1,0 +1,171 @@
+"""Isotropic compaction benchmark: the homothetic relaxation of phase 0 against none.
+
+The study's compaction (configs/pentagons.yaml and configs/disks.yaml, same solver and
+stage settings) of an N-grain sample, run once per `--relaxation-times` value from the
+same generated lattice: 0 leaves the grains to the walls (the moving walls heat the loose
+lattice into a granular gas), 0.01 s is the default drag toward the box's homothetic
+field (`cdsim.stages.relax_to_homothetic`). For each run: wall time, the step where
+stress control (phase 1) began, how the stage ended (equilibrium or max_duration) and
+when, the mean and largest NLGS sweeps per step in each phase, and the packing at the
+end: solid fraction, aspect ratio, q/p and the largest relative gap of a wall stress to
+sigma0.
+
+    python scripts/bench_compaction.py                       # 1000 pentagons and disks
+    python scripts/bench_compaction.py --shape polygon --n 4000
+    python scripts/bench_compaction.py --relaxation-times 0,0.003,0.01,0.03
+
+Runs are sequential (one core); numba compiles before the first timed run. Prints a line
+per run and appends them to bench-results/compaction.csv.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cdsim.config import parse_text
+from cdsim.run import build_scene
+from cdsim.stages import (
+    BOTTOM,
+    LEFT,
+    RIGHT,
+    TOP,
+    StageState,
+    box_dimensions,
+    run_stage,
+    stage_model,
+    start_stage,
+)
+
+SIGMA0 = 1.0e4
+
+CONFIG = """
+name: bench-compaction
+seed: {seed}
+density: 2600.0
+friction: {{grain_grain: 0.4, grain_wall: 0.0}}
+sample:
+  shape: {shape}
+{sides}  count: {n}
+  size_classes:
+    - {{diameter: 0.025, fraction: 0.50}}
+    - {{diameter: 0.0375, fraction: 0.34}}
+    - {{diameter: 0.05, fraction: 0.16}}
+  aspect_ratio: 2.0
+  wall_mass: auto
+solver: {{dt: {dt}, tolerance: 1.666e-4, max_iterations: 2000, theta: 0.5}}
+stages:
+  - name: compaction
+    kind: isotropic
+    confining_stress: 1.0e4
+    max_duration: {max_duration}
+    relaxation_time: {tau}
+    until: {{kinetic_energy: 1.0e-6, stress_error: 0.01, checks: 10, check_every: 50}}
+output: {{every: 1000000}}
+"""
+
+
+def grain_area(model) -> float:
+    """Total grain area (m^2): regular polygons of circumradius R, or disks."""
+    r = model.body_radius
+    n = model.body_sides
+    poly = n >= 3
+    a = np.pi * r**2
+    a[poly] = 0.5 * n[poly] * r[poly] ** 2 * np.sin(2 * np.pi / n[poly])
+    return float(a.sum())
+
+
+def compact(shape: str, n: int, seed: int, dt: float, tau: float, max_duration: float) -> dict:
+    text = CONFIG.format(
+        seed=seed, shape=shape, sides="  sides: 5\n" if shape == "polygon" else "", n=n,
+        dt=dt, tau=tau, max_duration=max_duration,
+    )  # fmt: skip
+    cfg = parse_text(text, source="bench-compaction.yaml")
+    spec = cfg.stages[0]
+    scene = build_scene(cfg)
+    model, data = scene.model, scene.data
+    st = StageState()
+    start_stage(stage_model(model, "isotropic", scene.wall_mass, 0), data, "isotropic", st, 0.0)
+    its = {0: [], 1: []}
+
+    def record(p, s):
+        its[s.phase].append(p.iterations)
+
+    u = spec.until
+    t0 = time.perf_counter()
+    run_stage(
+        model, data, name="compaction", kind="isotropic", state=st, every=1,
+        on_record=record, confining_stress=SIGMA0, max_duration=spec.max_duration,
+        kinetic_tol=u.kinetic_energy, stress_tol=u.stress_error, checks=u.checks,
+        check_every=u.check_every, wall_mass=scene.wall_mass,
+        relaxation_time=spec.relaxation_time,
+    )  # fmt: skip
+    wall = time.perf_counter() - t0
+    width, height = box_dimensions(data)
+    r = data.wall_reaction
+    loads = (r[LEFT, 0] / height, -r[RIGHT, 0] / height, r[BOTTOM, 1] / width, -r[TOP, 1] / width)
+    sxx = 0.5 * (loads[0] + loads[1])
+    syy = 0.5 * (loads[2] + loads[3])
+
+    def stats(a):
+        return (float(np.mean(a)), int(np.max(a))) if a else (math.nan, 0)
+
+    return {
+        "shape": shape, "n": n, "seed": seed, "dt": dt, "relaxation_time": tau,
+        "wall_s": wall, "steps": st.steps, "phase1_step": len(its[0]),
+        "reason": st.reason, "end_time": data.time,
+        "sweeps_phase0_mean": stats(its[0])[0], "sweeps_phase0_max": stats(its[0])[1],
+        "sweeps_phase1_mean": stats(its[1])[0], "sweeps_phase1_max": stats(its[1])[1],
+        "solid_fraction": grain_area(model) / (width * height), "h_over_l": height / width,
+        "q_over_p": abs(syy - sxx) / (sxx + syy),
+        "stress_error": max(abs(s / SIGMA0 - 1.0) for s in loads),
+    }  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--shape", default="polygon,disk", help="comma-separated: polygon, disk")
+    ap.add_argument("--n", type=int, default=1000)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--dt", type=float, default=1e-3)
+    ap.add_argument("--max-duration", type=float, default=20.0, help="s of simulated time")
+    ap.add_argument("--relaxation-times", default="0,0.01", help="comma-separated, s")
+    ap.add_argument("--out", default="bench-results/compaction.csv")
+    a = ap.parse_args()
+    compact("disk", 30, 1, a.dt, 0.01, 0.05)  # compile outside the timings
+    compact("polygon", 30, 1, a.dt, 0.01, 0.05)
+    rows = []
+    for shape in a.shape.split(","):
+        for tau in (float(x) for x in a.relaxation_times.split(",")):
+            r = compact(shape, a.n, a.seed, a.dt, tau, a.max_duration)
+            rows.append(r)
+            print(
+                f"{shape:7s} n={r['n']} seed={r['seed']} tau={tau:g} s: {r['wall_s']:7.1f} s wall,"
+                f" phase 1 from step {r['phase1_step']}, {r['reason']} at t = "
+                f"{r['end_time']:.2f} s ({r['steps']} steps); sweeps phase 0 mean "
+                f"{r['sweeps_phase0_mean']:.0f} max {r['sweeps_phase0_max']}, phase 1 mean "
+                f"{r['sweeps_phase1_mean']:.0f} max {r['sweeps_phase1_max']}; phi "
+                f"{r['solid_fraction']:.4f} h/l {r['h_over_l']:.3f} q/p {r['q_over_p']:.4f} "
+                f"stress error {r['stress_error']:.4f}",
+                flush=True,
+            )
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    header = list(rows[0]) + ["host"]
+    new = not os.path.exists(a.out)
+    with open(a.out, "a", newline="") as f:
+        w = csv.writer(f)
+        if new:
+            w.writerow(header)
+        for r in rows:
+            w.writerow(list(r.values()) + [platform.node()])
+
+
+if __name__ == "__main__":
+    main()
