@@ -60,6 +60,11 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
       verlet_skin                number >= 0, m                          - (engine picks)
       relaxation                 number in (0, 2), NLGS relaxation        1.0
                                  (LMGC90's RELAX; 1 = plain NLGS)
+      gap_recovery_time          number >= 0, s: a predicted             0 (off)
+                                 penetration g < 0 is pushed apart at
+                                 -g / (theta x this) (each loaded step
+                                 removes dt / this of it); 0: never
+                                 pushed apart (Moreau's u_n >= 0)
       threads                    1 | 2: 2 cuts the bodies in two parts   1
                                  swept by two threads at once (another
                                  sweep order than 1, so other numbers;
@@ -133,6 +138,7 @@ DEFAULT_MAX_ITERATIONS = 10000
 DEFAULT_THETA = 0.5
 DEFAULT_NORM = "quad"
 DEFAULT_RELAXATION = 1.0  # NLGS relaxation factor
+DEFAULT_GAP_RECOVERY_TIME = 0.0  # s; 0: a penetration is never pushed apart
 DEFAULT_THREADS = 1  # threads of the NLGS sweep (1 or 2; 2 sweeps in two parts)
 DEFAULT_ISOTROPIC_MAX_DURATION = 20.0  # s
 DEFAULT_RELAXATION_TIME = 0.01  # s, isotropic phase 0: grain velocities toward the homothetic field
@@ -194,6 +200,7 @@ SOLVER_KEYS = (
     "alert",
     "verlet_skin",
     "relaxation",
+    "gap_recovery_time",
     "threads",
 )
 STAGE_KEYS = {
@@ -288,6 +295,7 @@ class SolverSpec:
     alert: float | None = None  # m; None: the engine picks
     verlet_skin: float | None = None  # m; None: the engine picks
     relaxation: float = DEFAULT_RELAXATION  # NLGS relaxation omega in (0, 2)
+    gap_recovery_time: float = DEFAULT_GAP_RECOVERY_TIME  # s; 0: off
     threads: int = DEFAULT_THREADS  # 1 | 2: one sweep order, or two parts on two threads
 
 
@@ -776,6 +784,7 @@ def _parse_solver(top: _Section) -> SolverSpec:
         relaxation=s.get(
             "relaxation", _number(0.0, 2.0, lo_open=True, hi_open=True), DEFAULT_RELAXATION
         ),  # fmt: skip
+        gap_recovery_time=s.get("gap_recovery_time", _NON_NEGATIVE, DEFAULT_GAP_RECOVERY_TIME),
         threads=s.get("threads", _integer(1, 2), DEFAULT_THREADS),
     )
 
@@ -1012,10 +1021,20 @@ def load_config(path: str | os.PathLike[str]) -> Config:
     return parse_text(text, source=str(path))
 
 
+# Options added after run files were first written, with the value that leaves the
+# physics as it was: at that value they are left out of the hash, so a run written
+# before the option existed still resumes (`cdsim run --resume` compares hashes).
+NEUTRAL_ADDITIONS = {("solver", "gap_recovery_time"): 0.0}
+
+
 def config_hash(config: Config) -> str:
-    """sha256 (hex) of the canonical JSON of the parsed config, without text and source."""
+    """sha256 (hex) of the canonical JSON of the parsed config, without text and source
+    (and without the NEUTRAL_ADDITIONS at their neutral value)."""
     data = dataclasses.asdict(config)
     del data["text"], data["source"]
+    for (section, key), neutral in NEUTRAL_ADDITIONS.items():
+        if data[section][key] == neutral:
+            del data[section][key]
     blob = json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(blob.encode("utf-8")).hexdigest()
 

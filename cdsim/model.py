@@ -68,6 +68,7 @@ class Model:
     alert: float  # m: contact points with a predicted gap below it enter the solve
     skin: float  # m: Verlet skin of the candidate lists
     relaxation: float = 1.0  # NLGS relaxation factor omega in (0, 2)
+    gap_recovery_time: float = 0.0  # s: penetrations pushed apart at -g/(theta T); 0: never
     threads: int = 1  # NLGS: 1 one part (solver.nlgs_flat); 2 two parts on two threads
 
     @property
@@ -157,6 +158,7 @@ def make_model(
     skin: float | None = None,
     relaxation: float = 1.0,
     threads: int = 1,
+    gap_recovery_time: float = 0.0,
 ) -> Model:
     """Build a Model from per-body shape codes, side counts and circumscribed diameters.
 
@@ -218,6 +220,7 @@ def make_model(
         alert=float(alert) if alert is not None else 0.1 * rmin,
         skin=float(skin) if skin is not None else 0.5 * rmin,
         relaxation=float(relaxation),
+        gap_recovery_time=float(gap_recovery_time),
         threads=int(threads),
     )
 

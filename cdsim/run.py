@@ -82,6 +82,7 @@ def build_scene(config: Config) -> Scene:
         theta=solver.theta, tolerance=solver.tolerance, max_iterations=solver.max_iterations,
         norm=solver.norm, alert=solver.alert, skin=solver.verlet_skin,
         relaxation=solver.relaxation, threads=solver.threads,
+        gap_recovery_time=solver.gap_recovery_time,
     )  # fmt: skip
     if config.sample is not None:
         sp = config.sample

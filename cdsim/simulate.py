@@ -273,10 +273,17 @@ def prepare(model: Model, data: Data) -> None:
         nc, work.order, buf.i, buf.j, buf.x, buf.y, buf.nx, buf.ny, buf.gap,
         data.body_x, data.body_y, model.body_inv_mass, model.body_inv_inertia,
         model.wall_nx, model.wall_ny, model.wall_inv_mass, model.mu_grain, model.mu_wall,
-        1.0 / (model.theta * model.dt), work.local, not model.has_polygons,
+        1.0 / (model.theta * model.dt), _recovery_scale(model), work.local,
+        not model.has_polygons,
         work.i, work.j, work.nx, work.ny, work.cni, work.cti, work.cnj, work.ctj, work.wnn,
         work.wtt, work.wnt, work.bias, work.mu,
     )  # fmt: skip
+
+
+def _recovery_scale(model: Model) -> float:
+    """1/(theta T) for the penetration term of :func:`cdsim.solver.prepare`; 0 when off."""
+    t = model.gap_recovery_time
+    return 1.0 / (model.theta * t) if t > 0.0 else 0.0
 
 
 def _gather_bodies(model: Model, data: Data, work: _Work) -> tuple[np.ndarray, ...]:

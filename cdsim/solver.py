@@ -44,7 +44,22 @@ a predicted penetration too: with theta = 1/2 that would ask for u_n^+ =
 -u_n^- after an impact, an elastic rebound; the inelastic law u_n^+ >= 0 of
 Moreau is kept instead, and a pair approaching at speed u may end an impact
 step penetrated by at most (1 - theta) h |u| (bounded, tested, never growing
-while the contact persists). and exact Coulomb:
+while the contact persists, for an exact solve).
+
+What an inexact solve leaves, though, does accumulate: NLGS stops at its
+tolerance with small u_n < 0 at some points, and over tens of thousands of
+quasi-static steps these add up (the full-size S2 shear: the deepest
+penetration grew from 6.6 % to 10.4 % of the mean radius, BENCHMARKS.md). The
+optional recovery (``solver.gap_recovery_time`` T > 0) extends the gap term to
+a predicted penetration g_m < 0:
+
+    u~_n = u_n + g_m / (theta T)   (g_m < 0),
+
+so a loaded point ends the step with g_m + theta h u_n >= g_m (1 - h / T):
+each step removes the fraction h/T of the penetration, and an unloaded pair
+separates at -g_m / (theta T) (a kinetic energy of at most
+m_eff g_m^2 / (2 theta^2 T^2), created: T well above h keeps it negligible).
+With T = 0 (the default) the law is the one above. Coulomb is exact:
 |r_t| <= mu r_n; |r_t| < mu r_n implies u_t = 0; otherwise r_t = -mu r_n
 sign(u_t). :func:`local_solve` enumerates the three cases (stick, slide
 forward, slide backward) with the W_nt coupling, which the bare clip of r_t
@@ -172,14 +187,16 @@ def local_solve_factored(wnn, wtt, wnt, bn, bt, mu, inn, int_, itt, gp, gm):
 def prepare(
     n_c, order, c_i, c_j, c_x, c_y, c_nx, c_ny, c_gap,
     body_x, body_y, inv_mass, inv_inertia,
-    wall_nx, wall_ny, wall_inv_mass, mu_grain, mu_wall, gap_scale, local, disks,
-    out_i, out_j, out_nx, out_ny, out_cni, out_cti, out_cnj, out_ctj, out_wnn, out_wtt,
+    wall_nx, wall_ny, wall_inv_mass, mu_grain, mu_wall, gap_scale, recovery_scale, local,
+    disks, out_i, out_j, out_nx, out_ny, out_cni, out_cti, out_cnj, out_ctj, out_wnn, out_wtt,
     out_wnt, out_bias, out_mu,
 ):  # fmt: skip
     """Arms, Delassus blocks, gap terms and friction of the n_c contact points.
 
     Output slot q holds point order[q] (the sweep order, hot data apart from
-    the detection buffer). gap_scale = 1/(theta h): out_bias = max(0, g_m) * gap_scale.
+    the detection buffer). gap_scale = 1/(theta h): out_bias = g_m * gap_scale for an
+    open predicted gap g_m > 0; recovery_scale = 1/(theta T) (0: off) for a predicted
+    penetration: out_bias = g_m * recovery_scale (see the module docstring).
     out_i/out_j are sweep-local body numbers local[i] (:func:`local_numbering`);
     a wall stays j = -1 - wall. disks (no polygon in the scene): every point
     lies on the line through the disk centres (or through the centre, normal
@@ -239,7 +256,7 @@ def prepare(
         out_wtt[q] = wtt
         out_wnt[q] = 0.0 if disks else wnt
         g = c_gap[k]
-        out_bias[q] = g * gap_scale if g > 0.0 else 0.0
+        out_bias[q] = g * gap_scale if g > 0.0 else g * recovery_scale
 
 
 @njit(cache=True)

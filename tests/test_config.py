@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import hashlib
+import json
 import math
 import re
 from pathlib import Path
@@ -265,6 +267,20 @@ def test_frozen_tuples_and_hash(tmp_path: Path) -> None:
     # two threads sweep in another order (two parts): other numbers, another hash
     two = parse_config(_mutated("bodies", "solver.threads", 2))
     assert two.solver.threads == 2 and config.solver.threads == 1
+    assert config.solver.gap_recovery_time == 0.0
+    rec = parse_config(_mutated("bodies", "solver.gap_recovery_time", 0.5))
+    assert rec.solver.gap_recovery_time == 0.5
+    assert config_hash(rec) != digest
+    # an option added later, at its neutral value, is left out of the hash: the canonical
+    # JSON of the config without it (what a run file written before it existed holds)
+    canon = dataclasses.asdict(config)
+    del canon["text"], canon["source"], canon["solver"]["gap_recovery_time"]
+    blob = json.dumps(canon, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    assert hashlib.sha256(blob.encode()).hexdigest() == digest
+    sample = parse_config(BASES["sample"])
+    assert sample.stages[0].relaxation_time == 0.01
+    off = parse_config(_mutated("sample", "stages[0].relaxation_time", 0))
+    assert off.stages[0].relaxation_time == 0.0
     assert config_hash(two) != digest
 
 
@@ -312,7 +328,8 @@ BAD = [
      ["allowed keys: diameter, fraction"]),
     ("sample", "sample.box", 1, "sample.box", ["allowed keys: shape, sides, count, size_classes"]),
     ("sample", "stages[0].velocity", 0.01, "stages[0].velocity",
-     ["unknown key for kind: isotropic", "max_duration, strain_rate, relaxation_time, until, every"]),
+     ["unknown key for kind: isotropic",
+      "max_duration, strain_rate, relaxation_time, until, every"]),
     ("sample", "stages[0].until", {"eq": 0.4}, "stages[0].until.eq",
      ["allowed keys: kinetic_energy, stress_error, checks, check_every"]),
     ("sample", "stages[1].until", {"ep": 0.4}, "stages[1].until.ep",
@@ -451,6 +468,12 @@ BAD = [
     ("bodies", "walls[0].normal", [0, -1], "bodies[0]", ["overlaps wall 'floor'"]),
     ("sample", "solver.threads", 3, "solver.threads", ["must be an integer", "got 3"]),
     ("sample", "solver.threads", 0, "solver.threads", ["must be an integer", "got 0"]),
+    ("sample", "solver.gap_recovery_time", -0.1, "solver.gap_recovery_time",
+     ["must be a number >= 0", "got -0.1"]),
+    ("sample", "stages[0].relaxation_time", -1, "stages[0].relaxation_time",
+     ["must be a number >= 0", "got -1"]),
+    ("sample", "stages[0].relaxation_time", "fast", "stages[0].relaxation_time",
+     ["must be a number >= 0", "got 'fast'"]),
     # generated samples
     ("sample", "sample.size_classes[2].fraction", 0.06, "sample.size_classes",
      ["fractions (by number) must sum to 1 within 1e-06, got 0.9"]),

@@ -128,3 +128,67 @@ def test_disk_pairs_are_disk_disk_kind():
     c = data.contacts
     kinds = c.kind[: c.count][c.j[: c.count] >= 0]
     assert np.all(kinds == KIND_DISK_DISK)
+
+
+def _sunk_disk(recovery_time: float, sink: float):
+    """One disk on a floor under gravity, its centre `sink` below resting height, at rest."""
+    d = 0.025
+    model = make_model(
+        shape=np.zeros(1), sides=np.zeros(1), diameter=np.full(1, d), density=2600.0,
+        wall_name=("floor",), wall_normal=[[0.0, 1.0]], gravity=(0.0, -9.81), dt=1e-3,
+        mu_grain=0.4, mu_wall=0.4, tolerance=1e-9, gap_recovery_time=recovery_time,
+    )  # fmt: skip
+    data = make_data(model, x=[0.0], y=[d / 2 - sink], wall_point=[[0.0, 0.0]])
+    return model, data
+
+
+@pytest.mark.parametrize("recovery_time", [0.02, 0.1])
+def test_gap_recovery_lifts_a_sunk_disk_out_without_a_jump(recovery_time):
+    """solver.gap_recovery_time T: a loaded penetration g is pushed apart at -g/(theta T) at
+    most, so the disk rises no faster than that, never leaves the floor, is out within a
+    few T, and then rests with the contact carrying its weight."""
+    model, data = _sunk_disk(recovery_time, sink=0.1 * 0.0125)
+    g0 = 0.1 * 0.0125
+    gaps, speeds = [], []
+    for _ in range(int(round(10 * recovery_time / model.dt))):
+        step(model, data)
+        gaps.append(data.body_y[0] - 0.0125)
+        speeds.append(data.body_vy[0])
+    gaps, speeds = np.array(gaps), np.array(speeds)
+    assert speeds.max() <= g0 / (model.theta * recovery_time) * (1 + 1e-9)
+    assert gaps.max() <= 1e-12 * g0  # never off the floor: no jump
+    k = int(round(3 * recovery_time / model.dt)) - 1
+    assert -gaps[k] < 0.01 * g0  # out within three recovery times
+    assert -gaps[-1] < 1e-6 * g0
+    fn, _ = contact_forces(model, data)
+    assert fn[: data.contacts.count].sum() == pytest.approx(model.body_mass[0] * 9.81, rel=1e-6)
+
+
+def test_without_gap_recovery_a_penetration_is_never_pushed_apart():
+    """The default (T = 0) is Moreau's inelastic law: u_n >= 0, nothing more."""
+    model, data = _sunk_disk(0.0, sink=0.1 * 0.0125)
+    for _ in range(200):
+        step(model, data)
+    assert data.body_y[0] - 0.0125 == pytest.approx(-0.1 * 0.0125, rel=1e-9)
+    assert abs(data.body_vy[0]) < 1e-12
+
+
+def test_gap_recovery_separates_a_free_pair_at_the_stated_speed():
+    """Two disks at rest, overlapping by g, no load: one step gives them the relative normal
+    velocity -g/(theta T) (the kinetic energy the recovery may create, m_eff g^2 /
+    (2 theta^2 T^2)), with momentum conserved and nothing more afterwards."""
+    d, g, t_rec = 0.025, 0.002, 0.05
+    model = make_model(
+        shape=np.zeros(2), sides=np.zeros(2), diameter=np.full(2, d), density=2600.0,
+        dt=1e-3, mu_grain=0.4, tolerance=1e-12, gap_recovery_time=t_rec,
+    )  # fmt: skip
+    data = make_data(model, x=[0.0, d - g], y=[0.0, 0.0])
+    step(model, data)
+    rel = data.body_vx[1] - data.body_vx[0]
+    assert rel == pytest.approx(g / (model.theta * t_rec), rel=1e-9)
+    assert model.body_mass @ data.body_vx == pytest.approx(0.0, abs=1e-12)
+    m_eff = 0.5 * model.body_mass[0]
+    bound = 0.5 * m_eff * (g / (model.theta * t_rec)) ** 2
+    for _ in range(100):
+        step(model, data)
+        assert kinetic_energy(model, data) <= bound * (1 + 1e-9)
