@@ -15,13 +15,16 @@ criterion).
     python scripts/twin_shear.py configs/disks.yaml runs/disks.h5            # ~ the shear's time
     python scripts/twin_shear.py configs/disks.yaml runs/disks.h5 --eps 1e-8 --seed 2
     python scripts/twin_shear.py configs/disks.yaml runs/disks.h5 --eps 0 --dt 2e-3
+    python scripts/twin_shear.py configs/disks.yaml runs/disks.h5 --eps 0 --gap-recovery-time 1
 
-With --dt or --tolerance the rerun is a variant of the settings instead (use --eps 0):
+With --dt, --tolerance or --gap-recovery-time the rerun is a variant of the settings
+instead (use --eps 0):
 its distance to the run, set against the twin's, says whether that setting changes the
 curve by more than chaos does at this size (the stored impulses are scaled by the dt
 ratio so the warm start stays an impulse per step).
 
-Also the largest penetration over the records (rerun and run), over the mean radius.
+Also the largest penetration over the records (rerun and run), over the mean radius, and
+at the last record the number of points deeper than 1e-4 m.
 Prints the errors and writes the twin's curve to bench-results/twin_<name>_<seed>.csv.
 """
 
@@ -51,6 +54,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--dt", type=float, help="time step of the rerun (default: the config's)")
     ap.add_argument("--tolerance", type=float, help="NLGS tolerance of the rerun")
+    ap.add_argument("--gap-recovery-time", type=float, help="solver.gap_recovery_time, s")
     ap.add_argument("--out", type=Path, default=Path("bench-results"))
     a = ap.parse_args()
     cfg = load_config(a.config)
@@ -63,6 +67,7 @@ def main() -> None:
         ref = steps[steps["stage_index"] == si]
         restore_state(data, run.state(int(comp[-1])))
         ref_pen = max(-min(0.0, float(run.contacts(int(k))["gap"].min())) for k in ref.index)
+        ref_deep = int((run.contacts(int(ref.index[-1]))["gap"] < -1e-4).sum())
     ref_eq = ref["eq"].to_numpy()
     ref_qp = ref["q_over_p_walls"].to_numpy()
     rng = np.random.default_rng(a.seed)
@@ -70,6 +75,8 @@ def main() -> None:
     data.body_x += a.eps * d * rng.standard_normal(d.size)
     data.body_y += a.eps * d * rng.standard_normal(d.size)
     base = scene.model
+    if a.gap_recovery_time is not None:
+        base = dataclasses.replace(base, gap_recovery_time=a.gap_recovery_time)
     if a.dt or a.tolerance:
         base = dataclasses.replace(
             base, dt=a.dt or base.dt, tolerance=a.tolerance or base.tolerance
@@ -96,6 +103,7 @@ def main() -> None:
         mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass,
     )  # fmt: skip
     wall = time.perf_counter() - t0
+    deep = int((data.contacts.gap[: data.contacts.count] < -1e-4).sum())
     rbar = float(np.mean(scene.model.body_radius))
     pen = max(r[3] for r in rows)
     eq = np.array([r[1] for r in rows])
@@ -112,6 +120,7 @@ def main() -> None:
         f"{a.seed}"
         + (f"_dt{a.dt:g}" if a.dt else "")
         + (f"_tol{a.tolerance:g}" if a.tolerance else "")
+        + (f"_rec{a.gap_recovery_time:g}" if a.gap_recovery_time is not None else "")
     )
     path = a.out / f"twin_{cfg.name}_{tag}.csv"
     with open(path, "w", newline="") as f:
@@ -120,11 +129,13 @@ def main() -> None:
         w.writerows(rows)
     print(
         f"{cfg.name}: rerun (eps {a.eps:g} d, seed {a.seed}, dt {base.dt:g}, tolerance "
-        f"{base.tolerance:g}) against the run, {len(grid)} points "
+        f"{base.tolerance:g}, gap recovery {base.gap_recovery_time:g} s) against the run, "
+        f"{len(grid)} points "
         f"in eq [{grid.min():.3f}, {top:.3f}]: q/p(walls) RMS {rms:.4f}, residual-state "
         f"(eq >= {top * (1 - RESIDUAL_FRACTION):.3f}) error {res_err:.4f}, mean "
         f"{mine[late].mean():.4f} (run) {twin[late].mean():.4f} (rerun); largest penetration at "
-        f"the records / <R> {pen / rbar:.2e} (run {ref_pen / rbar:.2e}); {wall / 60:.1f} min; "
+        f"the records / <R> {pen / rbar:.2e} (run {ref_pen / rbar:.2e}), points deeper than "
+        f"1e-4 m at the end {deep} (run {ref_deep}); {wall / 60:.1f} min; "
         f"wrote {path}"
     )
 
