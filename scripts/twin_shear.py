@@ -25,7 +25,14 @@ ratio so the warm start stays an impulse per step).
 
 Also the largest penetration over the records (rerun and run), over the mean radius, and
 at the last record the number of points deeper than 1e-4 m.
-Prints the errors and writes the twin's curve to bench-results/twin_<name>_<seed>.csv.
+Writes the rerun's curve to bench-results/twin_<name>_<tag>.csv (and its settings and
+timing beside it, .json), then compares it with the run's shear records as they are
+when the rerun ends: a rerun started beside a run still shearing is compared over
+the strain both have reached. ``--compare CSV`` redoes the comparison later, e.g.
+once the run is complete:
+
+    python scripts/twin_shear.py configs/pentagons.yaml runs/pentagons.h5 \
+        --compare bench-results/twin_S1-pentagons_1_dt0.002.csv
 """
 
 from __future__ import annotations
@@ -33,6 +40,7 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
+import json
 import time
 from pathlib import Path
 
@@ -46,17 +54,8 @@ from cdsim.stages import StageState, run_stage, stage_model, start_stage
 RESIDUAL_FRACTION = 1.0 / 3.0  # the residual state: the last third of the eq range
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("config")
-    ap.add_argument("run")
-    ap.add_argument("--eps", type=float, default=1e-8, help="perturbation / diameter")
-    ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--dt", type=float, help="time step of the rerun (default: the config's)")
-    ap.add_argument("--tolerance", type=float, help="NLGS tolerance of the rerun")
-    ap.add_argument("--gap-recovery-time", type=float, help="solver.gap_recovery_time, s")
-    ap.add_argument("--out", type=Path, default=Path("bench-results"))
-    a = ap.parse_args()
+def rerun(a: argparse.Namespace) -> Path:
+    """Run the shear from the run's compacted state; write its curve; return the CSV path."""
     cfg = load_config(a.config)
     si, shear = next((k, s) for k, s in enumerate(cfg.stages) if s.kind == "biaxial")
     scene = build_scene(cfg)
@@ -64,12 +63,7 @@ def main() -> None:
     with read_run(a.run) as run:
         steps = run.steps
         comp = np.flatnonzero((steps["stage_index"] < si).to_numpy())
-        ref = steps[steps["stage_index"] == si]
         restore_state(data, run.state(int(comp[-1])))
-        ref_pen = max(-min(0.0, float(run.contacts(int(k))["gap"].min())) for k in ref.index)
-        ref_deep = int((run.contacts(int(ref.index[-1]))["gap"] < -1e-4).sum())
-    ref_eq = ref["eq"].to_numpy()
-    ref_qp = ref["q_over_p_walls"].to_numpy()
     rng = np.random.default_rng(a.seed)
     d = 2.0 * scene.model.body_radius
     data.body_x += a.eps * d * rng.standard_normal(d.size)
@@ -103,18 +97,6 @@ def main() -> None:
         mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass,
     )  # fmt: skip
     wall = time.perf_counter() - t0
-    deep = int((data.contacts.gap[: data.contacts.count] < -1e-4).sum())
-    rbar = float(np.mean(scene.model.body_radius))
-    pen = max(r[3] for r in rows)
-    eq = np.array([r[1] for r in rows])
-    qp = np.array([r[2] for r in rows])
-    grid = ref_eq[(ref_eq >= max(eq.min(), 0.0)) & (ref_eq <= eq.max())]
-    twin = np.interp(grid, eq, qp)
-    mine = np.interp(grid, ref_eq, ref_qp)
-    rms = float(np.sqrt(np.mean((twin - mine) ** 2)))
-    top = grid.max()
-    late = grid >= top * (1.0 - RESIDUAL_FRACTION)
-    res_err = abs(float(twin[late].mean() - mine[late].mean()))
     a.out.mkdir(parents=True, exist_ok=True)
     tag = (
         f"{a.seed}"
@@ -127,17 +109,67 @@ def main() -> None:
         w = csv.writer(f)
         w.writerow(["step", "eq", "q_over_p_walls", "penetration"])
         w.writerows(rows)
+    meta = {
+        "eps": a.eps, "seed": a.seed, "dt": base.dt, "tolerance": base.tolerance,
+        "gap_recovery_time": base.gap_recovery_time, "wall_s": wall,
+        "deep_points_end": int((data.contacts.gap[: data.contacts.count] < -1e-4).sum()),
+        "mean_radius": float(np.mean(scene.model.body_radius)), "name": cfg.name,
+    }  # fmt: skip
+    path.with_suffix(".json").write_text(json.dumps(meta, indent=1))
+    return path
+
+
+def compare(config: str, run_path: str, path: Path) -> None:
+    """Compare the rerun curve at `path` with the run's shear records as they are now."""
+    cfg = load_config(config)
+    si = next(k for k, s in enumerate(cfg.stages) if s.kind == "biaxial")
+    meta = json.loads(path.with_suffix(".json").read_text())
+    twin_rows = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    eq, qp, pen = twin_rows[:, 1], twin_rows[:, 2], float(twin_rows[:, 3].max())
+    with read_run(run_path) as run:
+        ref = run.steps[run.steps["stage_index"] == si]
+        upto = ref.index[ref["eq"].to_numpy() <= eq.max() + 1e-12]
+        ref_pen = max(-min(0.0, float(run.contacts(int(k))["gap"].min())) for k in upto)
+        # the deep points at the run's record nearest the rerun's last strain
+        last = int(ref.index[np.argmin(np.abs(ref["eq"].to_numpy() - eq[-1]))])
+        ref_deep = int((run.contacts(last)["gap"] < -1e-4).sum())
+    ref_eq = ref["eq"].to_numpy()
+    ref_qp = ref["q_over_p_walls"].to_numpy()
+    grid = ref_eq[(ref_eq >= max(eq.min(), 0.0)) & (ref_eq <= eq.max())]
+    twin = np.interp(grid, eq, qp)
+    mine = np.interp(grid, ref_eq, ref_qp)
+    rms = float(np.sqrt(np.mean((twin - mine) ** 2)))
+    top = grid.max()
+    late = grid >= top * (1.0 - RESIDUAL_FRACTION)
+    res_err = abs(float(twin[late].mean() - mine[late].mean()))
+    rbar = meta["mean_radius"]
     print(
-        f"{cfg.name}: rerun (eps {a.eps:g} d, seed {a.seed}, dt {base.dt:g}, tolerance "
-        f"{base.tolerance:g}, gap recovery {base.gap_recovery_time:g} s) against the run, "
-        f"{len(grid)} points "
+        f"{meta['name']}: rerun (eps {meta['eps']:g} d, seed {meta['seed']}, dt "
+        f"{meta['dt']:g}, tolerance {meta['tolerance']:g}, gap recovery "
+        f"{meta['gap_recovery_time']:g} s) against the run, {len(grid)} points "
         f"in eq [{grid.min():.3f}, {top:.3f}]: q/p(walls) RMS {rms:.4f}, residual-state "
         f"(eq >= {top * (1 - RESIDUAL_FRACTION):.3f}) error {res_err:.4f}, mean "
         f"{mine[late].mean():.4f} (run) {twin[late].mean():.4f} (rerun); largest penetration at "
         f"the records / <R> {pen / rbar:.2e} (run {ref_pen / rbar:.2e}), points deeper than "
-        f"1e-4 m at the end {deep} (run {ref_deep}); {wall / 60:.1f} min; "
-        f"wrote {path}"
+        f"1e-4 m at the end {meta['deep_points_end']} (run {ref_deep}); "
+        f"{meta['wall_s'] / 60:.1f} min; curve {path}"
     )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("config")
+    ap.add_argument("run")
+    ap.add_argument("--eps", type=float, default=1e-8, help="perturbation / diameter")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--dt", type=float, help="time step of the rerun (default: the config's)")
+    ap.add_argument("--tolerance", type=float, help="NLGS tolerance of the rerun")
+    ap.add_argument("--gap-recovery-time", type=float, help="solver.gap_recovery_time, s")
+    ap.add_argument("--out", type=Path, default=Path("bench-results"))
+    ap.add_argument("--compare", type=Path, help="only compare this saved rerun curve")
+    a = ap.parse_args()
+    path = a.compare or rerun(a)
+    compare(a.config, a.run, path)
 
 
 if __name__ == "__main__":
