@@ -19,7 +19,7 @@ bottom (+y), top (-y).
   to 2.6). Auto strain_rate: the faster wall moves at most 2 % of the
   smallest diameter per step. In this phase the grains' velocities relax toward
   the homothetic field with time constant ``relaxation_time``
-  (:func:`relax_to_homothetic`). When both stresses exceed 0.9 sigma0, phase 1
+  (:func:`relax_to_homothetic`). When both stresses exceed PHASE1_STRESS = 0.9 sigma0, phase 1
   (stress control): the right and top walls carry forces sigma0 x (current
   side length) along their normals, updated every step; in equilibrium the
   fixed walls react sigma0. Equilibrium (documented criterion), tested every
@@ -53,6 +53,7 @@ LEFT, RIGHT, BOTTOM, TOP = 0, 1, 2, 3
 BOX_WALLS = ("left", "right", "bottom", "top")
 BOX_NORMALS = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0))
 QUASI_STATIC_LIMIT = 1e-3
+PHASE1_STRESS = 0.9  # isotropic: stress control once both moving walls carry this x sigma0
 
 
 @dataclass
@@ -261,7 +262,7 @@ def run_stage(
             r = data.wall_reaction
             s_right = -r[RIGHT, 0] / height / confining_stress
             s_top = -r[TOP, 1] / width / confining_stress
-            if s_right >= 0.9 and s_top >= 0.9:
+            if s_right >= PHASE1_STRESS and s_top >= PHASE1_STRESS:
                 state.phase = 1
                 model = stage_model(base, kind, wall_mass, 1)
                 data.wall_vx[RIGHT] = data.wall_vy[TOP] = 0.0
