@@ -92,8 +92,9 @@ def rerun(a: argparse.Namespace) -> Path:
         every=shear.every or cfg.output.every,
         on_record=record,
         confining_stress=shear.confining_stress or 0.0, velocity=shear.velocity or 0.0,
-        max_duration=shear.max_duration, until_eq=shear.until.eq if shear.until else None,
-        until_e1=shear.until.e1 if shear.until else None,
+        max_duration=shear.max_duration,
+        until_eq=a.until_eq or (shear.until.eq if shear.until else None),
+        until_e1=None if a.until_eq else (shear.until.e1 if shear.until else None),
         mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass,
     )  # fmt: skip
     wall = time.perf_counter() - t0
@@ -103,6 +104,7 @@ def rerun(a: argparse.Namespace) -> Path:
         + (f"_dt{a.dt:g}" if a.dt else "")
         + (f"_tol{a.tolerance:g}" if a.tolerance else "")
         + (f"_rec{a.gap_recovery_time:g}" if a.gap_recovery_time is not None else "")
+        + (f"_to{a.until_eq:g}" if a.until_eq else "")
     )
     path = a.out / f"twin_{cfg.name}_{tag}.csv"
     with open(path, "w", newline="") as f:
@@ -167,6 +169,7 @@ def main() -> None:
     ap.add_argument("--gap-recovery-time", type=float, help="solver.gap_recovery_time, s")
     ap.add_argument("--out", type=Path, default=Path("bench-results"))
     ap.add_argument("--compare", type=Path, help="only compare this saved rerun curve")
+    ap.add_argument("--until-eq", type=float, help="stop the rerun at this eq (default: config)")
     a = ap.parse_args()
     path = a.compare or rerun(a)
     compare(a.config, a.run, path)
