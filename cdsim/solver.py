@@ -48,8 +48,9 @@ while the contact persists, for an exact solve).
 
 What an inexact solve leaves, though, does accumulate: NLGS stops at its
 tolerance with small u_n < 0 at some points, and over tens of thousands of
-quasi-static steps these add up (the full-size S2 shear: the deepest
-penetration grew from 6.6 % to 10.4 % of the mean radius, BENCHMARKS.md). The
+quasi-static steps these add up (the full-size shears: the deepest penetration
+grew from 6.6 % to 10.4 % of the mean radius for S2, from 8.6 % to 54 % for S1,
+BENCHMARKS.md; with T = 1 s S1's stayed at 6.4 % to eq = 0.1). The
 optional recovery (``solver.gap_recovery_time`` T > 0) extends the gap term to
 a predicted penetration g_m < 0:
 
