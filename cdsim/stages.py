@@ -19,7 +19,8 @@ bottom (+y), top (-y).
   to 2.6). Auto strain_rate: the faster wall moves at most 2 % of the
   smallest diameter per step. In this phase the grains' velocities relax toward
   the homothetic field with time constant ``relaxation_time``
-  (:func:`relax_to_homothetic`). When both stresses exceed PHASE1_STRESS = 0.9 sigma0, phase 1
+  (:func:`relax_to_homothetic`). When both stresses exceed PHASE1_STRESS =
+  0.9 sigma0, phase 1
   (stress control): the right and top walls carry forces sigma0 x (current
   side length) along their normals, updated every step; in equilibrium the
   fixed walls react sigma0. Equilibrium (documented criterion), tested every
@@ -154,10 +155,11 @@ def relax_to_homothetic(data: Data, width: float, height: float, keep: float) ->
     keep = exp(-dt / tau): a drag of time constant tau toward the mean flow of a
     homothetically shrinking box. Without it the moving walls heat the loose
     lattice into a granular gas (at full size S1 reached 1.9e3 J, grains as fast
-    as the walls) that takes 1000-2000 sweeps a step to compact; with it the gas
+    as the walls) that takes 400-2000 sweeps a step to compact; with it the gas
     stays cold and the packing jams under the walls' push (BENCHMARKS.md,
-    "isotropic compaction"). Only phase 0 is relaxed: the stress-controlled
-    phase 1, where equilibrium is judged, has the undamped dynamics.
+    "Why S1's compaction ran out of time, and the fix"). Only phase 0 is
+    relaxed: the stress-controlled phase 1, where equilibrium is judged, has the
+    undamped dynamics.
     """
     vr = data.wall_vx[RIGHT]
     vt = data.wall_vy[TOP]
@@ -166,6 +168,12 @@ def relax_to_homothetic(data: Data, width: float, height: float, keep: float) ->
     data.body_vx[:] = ax + keep * (data.body_vx - ax)
     data.body_vy[:] = ay + keep * (data.body_vy - ay)
     data.body_omega[:] *= keep
+
+
+def wall_loads(data: Data, width: float, height: float) -> tuple[float, float, float, float]:
+    """Normal load per length (N/m, compression positive) of the left, right, bottom, top walls."""
+    r = data.wall_reaction
+    return (r[LEFT, 0] / height, -r[RIGHT, 0] / height, r[BOTTOM, 1] / width, -r[TOP, 1] / width)
 
 
 def active_kinetic_energy(model: Model, data: Data) -> float:
@@ -254,6 +262,7 @@ def run_stage(
     rate = 0.0
     if kind == "isotropic":
         rate = strain_rate or auto_strain_rate(base, state.l0, state.h0)
+    keep = math.exp(-h / relaxation_time) if relaxation_time > 0.0 else 1.0
     while not state.done:
         if box:
             set_box_forces(model, data, confining_stress)
@@ -269,8 +278,8 @@ def run_stage(
             else:
                 data.wall_vx[RIGHT] = -rate * width * min(1.0, max(0.02, 1.0 - s_right))
                 data.wall_vy[TOP] = -rate * height * min(1.0, max(0.02, 1.0 - s_top))
-                if relaxation_time > 0.0:
-                    relax_to_homothetic(data, width, height, math.exp(-h / relaxation_time))
+                if keep < 1.0:
+                    relax_to_homothetic(data, width, height, keep)
         step(model, data)
         state.steps += 1
         stage_time = data.time - state.start_time
@@ -290,13 +299,7 @@ def run_stage(
         elif kind == "isotropic":
             if state.phase == 1 and state.steps % check_every == 0:
                 ke = active_kinetic_energy(model, data) / (confining_stress * width * height)
-                r = data.wall_reaction
-                loads = (
-                    r[LEFT, 0] / height,
-                    -r[RIGHT, 0] / height,
-                    r[BOTTOM, 1] / width,
-                    -r[TOP, 1] / width,
-                )
+                loads = wall_loads(data, width, height)
                 err = max(abs(s / confining_stress - 1.0) for s in loads)
                 if ke < kinetic_tol and err < stress_tol:
                     state.ok_checks += 1

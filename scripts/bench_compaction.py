@@ -33,15 +33,13 @@ import numpy as np
 from cdsim.config import parse_text
 from cdsim.run import build_scene
 from cdsim.stages import (
-    BOTTOM,
-    LEFT,
-    RIGHT,
-    TOP,
     StageState,
     box_dimensions,
     run_stage,
     stage_model,
     start_stage,
+    wall_loads,
+    wall_stresses,
 )
 
 SIGMA0 = 1.0e4
@@ -72,16 +70,6 @@ output: {{every: 1000000}}
 """
 
 
-def grain_area(model) -> float:
-    """Total grain area (m^2): regular polygons of circumradius R, or disks."""
-    r = model.body_radius
-    n = model.body_sides
-    poly = n >= 3
-    a = np.pi * r**2
-    a[poly] = 0.5 * n[poly] * r[poly] ** 2 * np.sin(2 * np.pi / n[poly])
-    return float(a.sum())
-
-
 def compact(shape: str, n: int, seed: int, dt: float, tau: float, max_duration: float) -> dict:
     text = CONFIG.format(
         seed=seed, shape=shape, sides="  sides: 5\n" if shape == "polygon" else "", n=n,
@@ -109,10 +97,9 @@ def compact(shape: str, n: int, seed: int, dt: float, tau: float, max_duration: 
     )  # fmt: skip
     wall = time.perf_counter() - t0
     width, height = box_dimensions(data)
-    r = data.wall_reaction
-    loads = (r[LEFT, 0] / height, -r[RIGHT, 0] / height, r[BOTTOM, 1] / width, -r[TOP, 1] / width)
-    sxx = 0.5 * (loads[0] + loads[1])
-    syy = 0.5 * (loads[2] + loads[3])
+    loads = wall_loads(data, width, height)
+    sxx, syy = wall_stresses(data, width, height)
+    grain_area = float(model.body_mass.sum()) / model.density  # mass = density x area
 
     def stats(a):
         return (float(np.mean(a)), int(np.max(a))) if a else (math.nan, 0)
@@ -123,7 +110,7 @@ def compact(shape: str, n: int, seed: int, dt: float, tau: float, max_duration: 
         "reason": st.reason, "end_time": data.time,
         "sweeps_phase0_mean": stats(its[0])[0], "sweeps_phase0_max": stats(its[0])[1],
         "sweeps_phase1_mean": stats(its[1])[0], "sweeps_phase1_max": stats(its[1])[1],
-        "solid_fraction": grain_area(model) / (width * height), "h_over_l": height / width,
+        "solid_fraction": grain_area / (width * height), "h_over_l": height / width,
         "q_over_p": abs(syy - sxx) / (sxx + syy),
         "stress_error": max(abs(s / SIGMA0 - 1.0) for s in loads),
     }  # fmt: skip
