@@ -32,6 +32,7 @@ import numpy as np
 
 from cdsim.config import parse_text
 from cdsim.run import build_scene
+from cdsim.simulate import kinetic_energy
 from cdsim.stages import (
     StageState,
     box_dimensions,
@@ -58,7 +59,8 @@ sample:
     - {{diameter: 0.05, fraction: 0.16}}
   aspect_ratio: 2.0
   wall_mass: auto
-solver: {{dt: {dt}, tolerance: 1.666e-4, max_iterations: 2000, theta: 0.5}}
+solver: {{dt: {dt}, tolerance: 1.666e-4, max_iterations: 2000, theta: 0.5,
+         gap_recovery_time: {recovery}}}
 stages:
   - name: compaction
     kind: isotropic
@@ -70,10 +72,13 @@ output: {{every: 1000000}}
 """
 
 
-def compact(shape: str, n: int, seed: int, dt: float, tau: float, max_duration: float) -> dict:
+def compact(
+    shape: str, n: int, seed: int, dt: float, tau: float, max_duration: float,
+    recovery: float = 0.0,
+) -> dict:  # fmt: skip
     text = CONFIG.format(
         seed=seed, shape=shape, sides="  sides: 5\n" if shape == "polygon" else "", n=n,
-        dt=dt, tau=tau, max_duration=max_duration,
+        dt=dt, tau=tau, max_duration=max_duration, recovery=recovery,
     )  # fmt: skip
     cfg = parse_text(text, source="bench-compaction.yaml")
     spec = cfg.stages[0]
@@ -113,6 +118,8 @@ def compact(shape: str, n: int, seed: int, dt: float, tau: float, max_duration: 
         "solid_fraction": grain_area / (width * height), "h_over_l": height / width,
         "q_over_p": abs(syy - sxx) / (sxx + syy),
         "stress_error": max(abs(s / SIGMA0 - 1.0) for s in loads),
+        "gap_recovery_time": recovery,
+        "kinetic_ratio": kinetic_energy(model, data) / (SIGMA0 * width * height),
     }  # fmt: skip
 
 
@@ -124,6 +131,8 @@ def main() -> None:
     ap.add_argument("--dt", type=float, default=1e-3)
     ap.add_argument("--max-duration", type=float, default=20.0, help="s of simulated time")
     ap.add_argument("--relaxation-times", default="0,0.01", help="comma-separated, s")
+    ap.add_argument("--gap-recovery-time", type=float, default=0.0,
+                    help="solver.gap_recovery_time, s (0: Moreau's law)")  # fmt: skip
     ap.add_argument("--out", default="bench-results/compaction.csv")
     a = ap.parse_args()
     compact("disk", 30, 1, a.dt, 0.01, 0.05)  # compile outside the timings
@@ -131,7 +140,7 @@ def main() -> None:
     rows = []
     for shape in a.shape.split(","):
         for tau in (float(x) for x in a.relaxation_times.split(",")):
-            r = compact(shape, a.n, a.seed, a.dt, tau, a.max_duration)
+            r = compact(shape, a.n, a.seed, a.dt, tau, a.max_duration, a.gap_recovery_time)
             rows.append(r)
             print(
                 f"{shape:7s} n={r['n']} seed={r['seed']} tau={tau:g} s: {r['wall_s']:7.1f} s wall,"
@@ -140,7 +149,8 @@ def main() -> None:
                 f"{r['sweeps_phase0_mean']:.0f} max {r['sweeps_phase0_max']}, phase 1 mean "
                 f"{r['sweeps_phase1_mean']:.0f} max {r['sweeps_phase1_max']}; phi "
                 f"{r['solid_fraction']:.4f} h/l {r['h_over_l']:.3f} q/p {r['q_over_p']:.4f} "
-                f"stress error {r['stress_error']:.4f}",
+                f"stress error {r['stress_error']:.4f} KE/(sigma0 A) {r['kinetic_ratio']:.2e} "
+                f"(recovery {r['gap_recovery_time']:g} s)",
                 flush=True,
             )
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)

@@ -53,9 +53,16 @@ def compacted(request):
     grains' velocities left alone (relaxation time 0) or relaxed toward the homothetic
     field (0.01 s, the default). The light wall with a relaxed phase 0 is left out: its
     packing has one rearrangement in the 400 steps below that lifts both walls to 1.09-1.11
-    sigma0 for a single step (a collapse, not the chatter this test is about)."""
+    sigma0 for a single step (a collapse, not the chatter this test is about).
+    Moreau's law (gap_recovery_time 0, written out): with the velocity-level recovery
+    (T = 1 s) the packing is not at rest 1.5 s after the start, it still dilates as the
+    compaction's penetrations are pushed apart on the time scale T (box height +0.3 to
+    +1.1 % of <d> over the 400 steps against under 0.1 % without; the walls reach 1.2e-4
+    <d> a step); the recovery's own law is tested in test_simulate.py."""
     mass_factor, relaxation_time = request.param
-    cfg = parse_text(CONFIG, source="steady.yaml")
+    moreau = CONFIG.replace("max_iterations: 5000}", "max_iterations: 5000, gap_recovery_time: 0}")
+    assert moreau != CONFIG
+    cfg = parse_text(moreau, source="steady.yaml")
     scene = build_scene(cfg)
     scene.wall_mass = scene.wall_mass * mass_factor
     st = StageState()
