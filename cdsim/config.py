@@ -60,11 +60,15 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
       verlet_skin                number >= 0, m                          - (engine picks)
       relaxation                 number in (0, 2), NLGS relaxation        1.0
                                  (LMGC90's RELAX; 1 = plain NLGS)
-      gap_recovery_time          number >= 0, s: a predicted             0 (off)
-                                 penetration g < 0 is pushed apart at
-                                 -g / (theta x this) (each loaded step
-                                 removes dt / this of it); 0: never
-                                 pushed apart (Moreau's u_n >= 0)
+      gap_recovery_time          number >= 0, s: each step removes       0 (off)
+                                 dt / this of every penetration left
+                                 by the solve; 0: never pushed apart
+                                 (Moreau's u_n >= 0)
+      gap_recovery               position | velocity: how T acts;        position
+                                 position: bodies moved apart after
+                                 the step, velocities and forces kept
+                                 (cdsim.projection); velocity: the bias
+                                 -g / (theta T) in the contact law
       threads                    1 | 2: 2 cuts the bodies in two parts   1
                                  swept by two threads at once (another
                                  sweep order than 1, so other numbers;
@@ -139,6 +143,7 @@ DEFAULT_THETA = 0.5
 DEFAULT_NORM = "quad"
 DEFAULT_RELAXATION = 1.0  # NLGS relaxation factor
 DEFAULT_GAP_RECOVERY_TIME = 0.0  # s; 0: a penetration is never pushed apart
+DEFAULT_GAP_RECOVERY = "position"  # positions projected apart (cdsim.projection), velocities kept
 DEFAULT_THREADS = 1  # threads of the NLGS sweep (1 or 2; 2 sweeps in two parts)
 DEFAULT_ISOTROPIC_MAX_DURATION = 20.0  # s
 DEFAULT_RELAXATION_TIME = 0.01  # s, isotropic phase 0: grain velocities toward the homothetic field
@@ -154,6 +159,7 @@ SHAPES = ("disk", "polygon")
 MIN_SIDES = 3
 MAX_SIDES = 32
 NORMS = ("quad", "max")
+GAP_RECOVERY_METHODS = ("position", "velocity")  # as cdsim.model.GAP_RECOVERY_METHODS
 STAGE_KINDS = ("free", "isotropic", "biaxial")
 MAX_PACKING_FRACTION = 0.7  # densest loose packing the generator is asked to place
 FRACTION_SUM_TOLERANCE = 1e-6
@@ -201,6 +207,7 @@ SOLVER_KEYS = (
     "verlet_skin",
     "relaxation",
     "gap_recovery_time",
+    "gap_recovery",
     "threads",
 )
 STAGE_KEYS = {
@@ -296,6 +303,7 @@ class SolverSpec:
     verlet_skin: float | None = None  # m; None: the engine picks
     relaxation: float = DEFAULT_RELAXATION  # NLGS relaxation omega in (0, 2)
     gap_recovery_time: float = DEFAULT_GAP_RECOVERY_TIME  # s; 0: off
+    gap_recovery: str = DEFAULT_GAP_RECOVERY  # "position" | "velocity"
     threads: int = DEFAULT_THREADS  # 1 | 2: one sweep order, or two parts on two threads
 
 
@@ -785,6 +793,7 @@ def _parse_solver(top: _Section) -> SolverSpec:
             "relaxation", _number(0.0, 2.0, lo_open=True, hi_open=True), DEFAULT_RELAXATION
         ),  # fmt: skip
         gap_recovery_time=s.get("gap_recovery_time", _NON_NEGATIVE, DEFAULT_GAP_RECOVERY_TIME),
+        gap_recovery=s.get("gap_recovery", _choice(GAP_RECOVERY_METHODS), DEFAULT_GAP_RECOVERY),
         threads=s.get("threads", _integer(1, 2), DEFAULT_THREADS),
     )
 
@@ -1024,7 +1033,10 @@ def load_config(path: str | os.PathLike[str]) -> Config:
 # Options added after run files were first written, with the value that leaves the
 # physics as it was: at that value they are left out of the hash, so a run written
 # before the option existed still resumes (`cdsim run --resume` compares hashes).
-NEUTRAL_ADDITIONS = {("solver", "gap_recovery_time"): 0.0}
+NEUTRAL_ADDITIONS = {
+    ("solver", "gap_recovery_time"): 0.0,
+    ("solver", "gap_recovery"): DEFAULT_GAP_RECOVERY,
+}
 
 
 def config_hash(config: Config) -> str:

@@ -68,7 +68,8 @@ class Model:
     alert: float  # m: contact points with a predicted gap below it enter the solve
     skin: float  # m: Verlet skin of the candidate lists
     relaxation: float = 1.0  # NLGS relaxation factor omega in (0, 2)
-    gap_recovery_time: float = 0.0  # s: penetrations pushed apart at -g/(theta T); 0: never
+    gap_recovery_time: float = 0.0  # s: penetrations lose dt/T of themselves a step; 0: never
+    gap_recovery: str = "position"  # "position": cdsim.projection; "velocity": bias in the law
     threads: int = 1  # NLGS: 1 one part (solver.nlgs_flat); 2 two parts on two threads
 
     @property
@@ -109,6 +110,8 @@ class Data:
     contact_key: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     contact_rn: np.ndarray = field(default_factory=lambda: np.zeros(0))  # N s, normal impulse
     contact_rt: np.ndarray = field(default_factory=lambda: np.zeros(0))  # N s, tangential impulse
+    # kg m, pseudo-impulse of the position projection (cdsim.projection), per point as rn
+    contact_rp: np.ndarray = field(default_factory=lambda: np.zeros(0))
     wall_reaction: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # N, on grains
     iterations: int = 0
     residual: float = 0.0
@@ -159,6 +162,7 @@ def make_model(
     relaxation: float = 1.0,
     threads: int = 1,
     gap_recovery_time: float = 0.0,
+    gap_recovery: str = "position",
 ) -> Model:
     """Build a Model from per-body shape codes, side counts and circumscribed diameters.
 
@@ -221,6 +225,7 @@ def make_model(
         skin=float(skin) if skin is not None else 0.5 * rmin,
         relaxation=float(relaxation),
         gap_recovery_time=float(gap_recovery_time),
+        gap_recovery=_recovery_method(gap_recovery),
         threads=int(threads),
     )
 
@@ -274,3 +279,12 @@ def make_data(
         wall_force=arr(wall_force, nw),
         wall_reaction=np.zeros((nw, 2)),
     )
+
+
+GAP_RECOVERY_METHODS = ("position", "velocity")
+
+
+def _recovery_method(method: str) -> str:
+    if method not in GAP_RECOVERY_METHODS:
+        raise ValueError(f"gap_recovery must be one of {GAP_RECOVERY_METHODS}, not {method!r}")
+    return method

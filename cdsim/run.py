@@ -83,6 +83,7 @@ def build_scene(config: Config) -> Scene:
         norm=solver.norm, alert=solver.alert, skin=solver.verlet_skin,
         relaxation=solver.relaxation, threads=solver.threads,
         gap_recovery_time=solver.gap_recovery_time,
+        gap_recovery=solver.gap_recovery,
     )  # fmt: skip
     if config.sample is not None:
         sp = config.sample
@@ -189,7 +190,9 @@ def wall_table(model: Model, data: Data) -> dict[str, np.ndarray]:
 
 STATE_ARRAYS = ("body_x", "body_y", "body_angle", "body_vx", "body_vy", "body_omega",
                 "wall_px", "wall_py", "wall_vx", "wall_vy", "wall_force", "contact_key",
-                "contact_rn", "contact_rt")  # fmt: skip
+                "contact_rn", "contact_rt", "contact_rp")  # fmt: skip
+# saved later than the others: a state written before it existed resumes with zeros
+STATE_ADDITIONS = {"contact_rp": "contact_key"}
 
 
 def engine_state(data: Data, stage: StageState) -> dict[str, np.ndarray]:
@@ -207,6 +210,9 @@ def engine_state(data: Data, stage: StageState) -> dict[str, np.ndarray]:
 def restore_state(data: Data, st: dict[str, np.ndarray]) -> StageState:
     """Load a saved engine state into data; returns the stage progress."""
     for name in STATE_ARRAYS:
+        if name not in st and name in STATE_ADDITIONS:  # zeros, one per entry of its partner
+            setattr(data, name, np.zeros(np.asarray(st[STATE_ADDITIONS[name]]).size))
+            continue
         setattr(data, name, np.array(st[name], dtype=getattr(data, name).dtype))
     data.wall_reaction = np.array(st["wall_reaction"], float).reshape(-1, 2)
     data.time = float(st["clock"][0])

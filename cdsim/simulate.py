@@ -9,7 +9,10 @@ Contract: :func:`step` advances ``data`` by ``model.dt`` in place:
    on x_m (disk kernels only for disks, polygon kernels only for polygons);
 4. solve: prepare, warm start from the previous step's impulses matched by
    contact key, NLGS (:mod:`cdsim.solver`), store impulses;
-5. :func:`integrate`: x+ = x_m + theta h v+.
+5. :func:`integrate`: x+ = x_m + theta h v+;
+6. :func:`project_positions` (only with solver.gap_recovery_time T > 0 and
+   gap_recovery "position"): the penetrations left by the solve shrink by
+   h/T of themselves, bodies moved, velocities untouched (:mod:`cdsim.projection`).
 
 Afterwards ``data.contacts`` holds the contact points of the step (on x_m),
 ``data.contact_rn``/``contact_rt`` their impulses (N s; force = impulse / h),
@@ -25,7 +28,7 @@ import numba
 import numpy as np
 from numba import njit
 
-from . import collide, partition, solver, sync
+from . import collide, partition, projection, solver, sync
 from .contacts import ContactBuffer, contact_keys
 from .model import WALL_FORCE, Data, Model
 
@@ -233,6 +236,9 @@ class _Work:
         self.slot_body = np.zeros(0, np.int64)  # sweep-local slot -> body (-1: gap)
         self.n_local = 0
         self.one_part = True  # the sweep-local slots are the bodies
+        # project_positions: displacements per body / wall, pseudo-impulses and gaps per point
+        self.proj_dx = self.proj_dy = self.proj_da = self.proj_ds = np.zeros(0)
+        self.proj_p = self.proj_gap = np.zeros(0)
 
     def ensure(self, n: int) -> None:
         if n > self.capacity:
@@ -281,9 +287,69 @@ def prepare(model: Model, data: Data) -> None:
 
 
 def _recovery_scale(model: Model) -> float:
-    """1/(theta T) for the penetration term of :func:`cdsim.solver.prepare`; 0 when off."""
+    """1/(theta T) for the penetration term of :func:`cdsim.solver.prepare`; 0 when off
+    (T = 0) or when the recovery acts on positions (:func:`project_positions`)."""
     t = model.gap_recovery_time
-    return 1.0 / (model.theta * t) if t > 0.0 else 0.0
+    return 1.0 / (model.theta * t) if t > 0.0 and model.gap_recovery == "velocity" else 0.0
+
+
+def _projects(model: Model) -> bool:
+    """Whether the step ends with :func:`project_positions`."""
+    return model.gap_recovery_time > 0.0 and model.gap_recovery == "position"
+
+
+def _ensure_projection(model: Model, work: _Work, nc: int) -> None:
+    """The projection's scratch: displacements per body and wall, p and gaps per point."""
+    if work.proj_dx.size != model.n_bodies or work.proj_ds.size != model.n_walls:
+        nb = model.n_bodies
+        work.proj_dx, work.proj_dy, work.proj_da = np.zeros(nb), np.zeros(nb), np.zeros(nb)
+        work.proj_ds = np.zeros(model.n_walls)
+    if work.proj_p.size < nc:
+        work.proj_p = np.zeros(max(nc, work.capacity))
+        work.proj_gap = np.zeros(max(nc, work.capacity))
+
+
+def project_positions(model: Model, data: Data) -> int:
+    """Push the step's penetrations out by dt/T of themselves, velocities untouched.
+
+    :mod:`cdsim.projection` on the prepared points (their frames, arms and
+    W_nn) with the end-of-step gaps g_m + theta h u_n+; bodies and force-driven
+    walls moved. Nothing unless solver.gap_recovery_time T > 0 with
+    gap_recovery "position". Returns the number of penetrated points.
+    """
+    nc = data.contacts.count
+    if not _projects(model) or nc == 0:
+        data.contact_rp = np.zeros(nc) if _projects(model) else data.contact_rp
+        return 0
+    work = data.scratch
+    ci, cj = work.i[:nc], work.j[:nc]
+    if not work.one_part:  # sweep-local slots back to bodies (walls stay negative)
+        ci = work.slot_body[ci]
+        cj = np.where(cj >= 0, work.slot_body[np.maximum(cj, 0)], cj).astype(np.int32)
+    _ensure_projection(model, work, nc)  # (solve warm-started work.proj_p)
+    gap = work.proj_gap
+    projection.end_gaps(
+        nc, ci, cj, work.nx, work.ny, work.cni, work.cnj, data.contacts.gap[work.order[:nc]],
+        model.theta * model.dt, data.body_vx, data.body_vy, data.body_omega,
+        data.wall_vx, data.wall_vy, gap,
+    )  # fmt: skip
+    n_pen = projection.project(
+        nc, ci, cj, work.nx, work.ny, work.cni, work.cnj, work.wnn, gap,
+        model.dt / model.gap_recovery_time,
+        projection.PROJECTION_SWEEPS, model.body_inv_mass, model.body_inv_inertia,
+        model.wall_nx, model.wall_ny, model.wall_inv_mass, work.proj_dx, work.proj_dy,
+        work.proj_da, work.proj_ds, work.proj_p,
+    )  # fmt: skip
+    if n_pen:
+        data.body_x += work.proj_dx
+        data.body_y += work.proj_dy
+        data.body_angle += work.proj_da
+        data.wall_px += work.proj_ds * model.wall_nx
+        data.wall_py += work.proj_ds * model.wall_ny
+    rp = np.empty(nc)
+    rp[work.order[:nc]] = work.proj_p[:nc]
+    data.contact_rp = rp
+    return int(n_pen)
 
 
 def _gather_bodies(model: Model, data: Data, work: _Work) -> tuple[np.ndarray, ...]:
@@ -346,8 +412,14 @@ def solve(model: Model, data: Data) -> None:
     order = work.order[:nc]
     prev = np.argsort(data.contact_key, kind="stable")
     new_key = key[order]
-    solver.warm_start(new_key, nc, np.argsort(new_key, kind="stable"), data.contact_key[prev],
-                      data.contact_rn[prev], data.contact_rt[prev], work.rn, work.rt)  # fmt: skip
+    rank = np.argsort(new_key, kind="stable")
+    solver.warm_start(new_key, nc, rank, data.contact_key[prev], data.contact_rn[prev],
+                      data.contact_rt[prev], work.rn, work.rt)  # fmt: skip
+    if _projects(model):  # the projection's pseudo-impulses, warm started the same way
+        _ensure_projection(model, work, nc)
+        old = data.contact_rp if data.contact_rp.size == prev.size else np.zeros(prev.size)
+        solver.warm_start(new_key, nc, rank, data.contact_key[prev], old[prev], old[prev],
+                          work.proj_p, work.proj_gap)  # fmt: skip
     args_c = (nc, work.i, work.j, work.nx, work.ny, work.cni, work.cti, work.cnj, work.ctj)
     args_v = _gather_bodies(model, data, work)
     args_w = (data.wall_vx, data.wall_vy, model.wall_nx, model.wall_ny, model.wall_inv_mass)
@@ -415,6 +487,7 @@ def step(model: Model, data: Data) -> None:
     free_velocity(model, data)
     solve(model, data)
     integrate(model, data)
+    project_positions(model, data)
     enforce_wall_modes(model, data)
     data.time += model.dt
     data.step += 1

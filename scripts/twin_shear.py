@@ -70,7 +70,9 @@ def rerun(a: argparse.Namespace) -> Path:
     data.body_y += a.eps * d * rng.standard_normal(d.size)
     base = scene.model
     if a.gap_recovery_time is not None:
-        base = dataclasses.replace(base, gap_recovery_time=a.gap_recovery_time)
+        base = dataclasses.replace(
+            base, gap_recovery_time=a.gap_recovery_time, gap_recovery=a.gap_recovery
+        )
     if a.dt or a.tolerance:
         base = dataclasses.replace(
             base, dt=a.dt or base.dt, tolerance=a.tolerance or base.tolerance
@@ -104,6 +106,7 @@ def rerun(a: argparse.Namespace) -> Path:
         + (f"_dt{a.dt:g}" if a.dt else "")
         + (f"_tol{a.tolerance:g}" if a.tolerance else "")
         + (f"_rec{a.gap_recovery_time:g}" if a.gap_recovery_time is not None else "")
+        + ("v" if a.gap_recovery_time is not None and a.gap_recovery == "velocity" else "")
         + (f"_to{a.until_eq:g}" if a.until_eq else "")
     )
     path = a.out / f"twin_{cfg.name}_{tag}.csv"
@@ -113,7 +116,8 @@ def rerun(a: argparse.Namespace) -> Path:
         w.writerows(rows)
     meta = {
         "eps": a.eps, "seed": a.seed, "dt": base.dt, "tolerance": base.tolerance,
-        "gap_recovery_time": base.gap_recovery_time, "wall_s": wall,
+        "gap_recovery_time": base.gap_recovery_time, "gap_recovery": base.gap_recovery,
+        "wall_s": wall,
         "deep_points_end": int((data.contacts.gap[: data.contacts.count] < -1e-4).sum()),
         "mean_radius": float(np.mean(scene.model.body_radius)), "name": cfg.name,
     }  # fmt: skip
@@ -167,6 +171,8 @@ def main() -> None:
     ap.add_argument("--dt", type=float, help="time step of the rerun (default: the config's)")
     ap.add_argument("--tolerance", type=float, help="NLGS tolerance of the rerun")
     ap.add_argument("--gap-recovery-time", type=float, help="solver.gap_recovery_time, s")
+    ap.add_argument("--gap-recovery", default="position", choices=("position", "velocity"),
+                    help="solver.gap_recovery (with --gap-recovery-time)")  # fmt: skip
     ap.add_argument("--out", type=Path, default=Path("bench-results"))
     ap.add_argument("--compare", type=Path, help="only compare this saved rerun curve")
     ap.add_argument("--until-eq", type=float, help="stop the rerun at this eq (default: config)")

@@ -273,8 +273,12 @@ def test_frozen_tuples_and_hash(tmp_path: Path) -> None:
     assert config_hash(rec) != digest
     # an option added later, at its neutral value, is left out of the hash: the canonical
     # JSON of the config without it (what a run file written before it existed holds)
+    assert config.solver.gap_recovery == "position"
+    velocity = parse_config(_mutated("bodies", "solver.gap_recovery", "velocity"))
+    assert velocity.solver.gap_recovery == "velocity" and config_hash(velocity) != digest
     canon = dataclasses.asdict(config)
-    del canon["text"], canon["source"], canon["solver"]["gap_recovery_time"]
+    del canon["text"], canon["source"]
+    del canon["solver"]["gap_recovery_time"], canon["solver"]["gap_recovery"]
     blob = json.dumps(canon, sort_keys=True, separators=(",", ":"), allow_nan=False)
     assert hashlib.sha256(blob.encode()).hexdigest() == digest
     sample = parse_config(BASES["sample"])
@@ -470,6 +474,8 @@ BAD = [
     ("sample", "solver.threads", 0, "solver.threads", ["must be an integer", "got 0"]),
     ("sample", "solver.gap_recovery_time", -0.1, "solver.gap_recovery_time",
      ["must be a number >= 0", "got -0.1"]),
+    ("sample", "solver.gap_recovery", "impulse", "solver.gap_recovery",
+     ["position", "velocity", "'impulse'"]),
     ("sample", "stages[0].relaxation_time", -1, "stages[0].relaxation_time",
      ["must be a number >= 0", "got -1"]),
     ("sample", "stages[0].relaxation_time", "fast", "stages[0].relaxation_time",

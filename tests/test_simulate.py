@@ -130,13 +130,14 @@ def test_disk_pairs_are_disk_disk_kind():
     assert np.all(kinds == KIND_DISK_DISK)
 
 
-def _sunk_disk(recovery_time: float, sink: float):
+def _sunk_disk(recovery_time: float, sink: float, method: str = "velocity"):
     """One disk on a floor under gravity, its centre `sink` below resting height, at rest."""
     d = 0.025
     model = make_model(
         shape=np.zeros(1), sides=np.zeros(1), diameter=np.full(1, d), density=2600.0,
         wall_name=("floor",), wall_normal=[[0.0, 1.0]], gravity=(0.0, -9.81), dt=1e-3,
         mu_grain=0.4, mu_wall=0.4, tolerance=1e-9, gap_recovery_time=recovery_time,
+        gap_recovery=method,
     )  # fmt: skip
     data = make_data(model, x=[0.0], y=[d / 2 - sink], wall_point=[[0.0, 0.0]])
     return model, data
@@ -144,9 +145,9 @@ def _sunk_disk(recovery_time: float, sink: float):
 
 @pytest.mark.parametrize("recovery_time", [0.02, 0.1])
 def test_gap_recovery_lifts_a_sunk_disk_out_without_a_jump(recovery_time):
-    """solver.gap_recovery_time T: a loaded penetration g is pushed apart at -g/(theta T) at
-    most, so the disk rises no faster than that, never leaves the floor, is out within a
-    few T, and then rests with the contact carrying its weight."""
+    """solver.gap_recovery velocity, gap_recovery_time T: a loaded penetration g is pushed
+    apart at -g/(theta T) at most, so the disk rises no faster than that, never leaves the
+    floor, is out within a few T, and then rests with the contact carrying its weight."""
     model, data = _sunk_disk(recovery_time, sink=0.1 * 0.0125)
     g0 = 0.1 * 0.0125
     gaps, speeds = [], []
@@ -174,13 +175,13 @@ def test_without_gap_recovery_a_penetration_is_never_pushed_apart():
 
 
 def test_gap_recovery_separates_a_free_pair_at_the_stated_speed():
-    """Two disks at rest, overlapping by g, no load: one step gives them the relative normal
-    velocity -g/(theta T) (the kinetic energy the recovery may create, m_eff g^2 /
-    (2 theta^2 T^2)), with momentum conserved and nothing more afterwards."""
+    """gap_recovery velocity: two disks at rest, overlapping by g, no load: one step gives
+    them the relative normal velocity -g/(theta T) (the kinetic energy the recovery may
+    create, m_eff g^2 / (2 theta^2 T^2)), with momentum conserved and nothing more after."""
     d, g, t_rec = 0.025, 0.002, 0.05
     model = make_model(
         shape=np.zeros(2), sides=np.zeros(2), diameter=np.full(2, d), density=2600.0,
-        dt=1e-3, mu_grain=0.4, tolerance=1e-12, gap_recovery_time=t_rec,
+        dt=1e-3, mu_grain=0.4, tolerance=1e-12, gap_recovery_time=t_rec, gap_recovery="velocity",
     )  # fmt: skip
     data = make_data(model, x=[0.0, d - g], y=[0.0, 0.0])
     step(model, data)

@@ -1,0 +1,204 @@
+"""Position projection: penetrations left by the solve pushed out, velocities untouched.
+
+Contract: :func:`project` moves bodies (and force-driven walls) after
+:func:`cdsim.simulate.integrate` so that each contact point's penetration
+shrinks by the fraction ``f = h / T`` of itself (``T`` the recovery time,
+``solver.gap_recovery_time``), never opening an open point into penetration
+(to first order), and leaves every velocity as the solve made it. It is the
+split-impulse idea of Box2D and Bullet (a pseudo-velocity solved apart from the
+real one) in the form of Cline and Pai's post-stabilisation (2003): the contact
+law of the velocity solve stays Moreau's (u_n+ >= 0 at a contact, no impulse
+beyond what the dynamics needs), so contact forces, stresses and the kinetic
+energy carry nothing of the correction.
+
+Why (BENCHMARKS.md, fourth and fifth sessions): NLGS stops at its tolerance with
+small u_n < 0 left at loaded points; over tens of thousands of quasi-static steps
+these add up (S1's deepest penetration 0.086 -> 0.54 <R> over its shear). The
+velocity-level alternative (``solver.gap_recovery: velocity``, the bias
+g / (theta T) in the law) removes the drift too, but its impulses push, so the
+walls of a compaction never settle at sigma0 (1000 disks: 5 % off at 20 s) and in
+a closed overlapped box it asks for room that does not exist (kinetic energy
+created, penetrations doubled).
+
+The problem solved, linearised on the step's contact frames (normals n, normal
+arms c_n = a x n, Delassus diagonal W_nn of :func:`cdsim.solver.prepare`):
+pseudo-impulses p >= 0 (kg m) give the displacements d = M^-1 H p
+(d_x, d_y, d_angle per body; along its normal for a force-driven wall), and
+each point's gap changes by dg = n . (d_j - d_i) + c_nj da_j - c_ni da_i.
+With g the end-of-step gap (g_m + theta h u_n+, the predicted gap moved by the
+solved velocities), the targets are dg >= -f g for a penetration (g < 0)
+and dg >= -g for an open point: a linear complementarity problem
+p (dg - target) = 0, swept by projected Gauss-Seidel,
+p <- max(0, p - (dg - target) / W_nn), for a few sweeps from the previous
+step's pseudo-impulses (warm start by contact key, as for the impulses: a
+loaded point's correction changes little from step to step, and a chain of
+points, cold, would need as many sweeps as it has links). An infeasible problem
+(a closed box too small for its grains) cannot hurt: the sweeps are capped,
+the displacements are of order f g, and nothing enters the velocities.
+Since d = M^-1 H p with H p summing to zero over a grain pair, the centre of
+mass of an isolated group does not move.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+PROJECTION_SWEEPS = 10  # projected Gauss-Seidel sweeps a step (the targets are tiny: f g)
+
+
+@njit(cache=True)
+def end_gaps(
+    n_c, c_i, c_j, c_nx, c_ny, c_cni, c_cnj, c_gap_m, theta_h,
+    vx, vy, om, wall_vx, wall_vy, out_gap,
+):  # fmt: skip
+    """out_gap (n_c,) = g_m + theta h u_n+, the gap at the end of the step (m).
+
+    u_n = n . (v_j - v_i) + c_nj om_j - c_ni om_i, with v_j the wall's velocity
+    for a wall point (j = -1 - wall). Arrays in the solver's sweep order and
+    sweep-local body numbers (with one part, the bodies themselves).
+    """
+    for k in range(n_c):
+        i = c_i[k]
+        j = c_j[k]
+        nx = c_nx[k]
+        ny = c_ny[k]
+        un = -(nx * vx[i] + ny * vy[i]) - c_cni[k] * om[i]
+        if j >= 0:
+            un += nx * vx[j] + ny * vy[j] + c_cnj[k] * om[j]
+        else:
+            w = -1 - j
+            un += nx * wall_vx[w] + ny * wall_vy[w]
+        out_gap[k] = c_gap_m[k] + theta_h * un
+
+
+@njit(cache=True)
+def project(
+    n_c, c_i, c_j, c_nx, c_ny, c_cni, c_cnj, c_wnn, c_gap, fraction, sweeps,
+    inv_mass, inv_inertia, wall_nx, wall_ny, wall_inv_mass,
+    out_dx, out_dy, out_da, out_wall_ds, work_p,
+):  # fmt: skip
+    """Displacements pushing the n_c points' penetrations out by `fraction` of themselves.
+
+    c_gap (n_c,) end-of-step gaps (m); out_dx, out_dy, out_da (bodies) and
+    out_wall_ds (walls, along the wall normal) are zeroed and filled; work_p
+    (>= n_c) holds the pseudo-impulses: on entry the warm start (the previous
+    step's, matched by contact key as the impulses are; zeros for a cold start),
+    on return the solution. Projected Gauss-Seidel on the module docstring's
+    complementarity problem from the warm start, `sweeps` sweeps at most, stopped
+    early once a sweep changes no pseudo-impulse by more than 1e-12 of the largest.
+    Returns the number of points with g < 0 (0: nothing to do, nothing moved, p zeroed).
+    """
+    out_dx[:] = 0.0
+    out_dy[:] = 0.0
+    out_da[:] = 0.0
+    out_wall_ds[:] = 0.0
+    n_pen = 0
+    for k in range(n_c):
+        if c_gap[k] < 0.0:
+            n_pen += 1
+    if n_pen == 0:
+        for k in range(n_c):
+            work_p[k] = 0.0
+        return 0
+    for k in range(n_c):  # displacements of the warm start, d = M^-1 H p
+        p = work_p[k]
+        if p == 0.0:
+            continue
+        i = c_i[k]
+        j = c_j[k]
+        nx = c_nx[k]
+        ny = c_ny[k]
+        out_dx[i] -= inv_mass[i] * p * nx
+        out_dy[i] -= inv_mass[i] * p * ny
+        out_da[i] -= inv_inertia[i] * p * c_cni[k]
+        if j >= 0:
+            out_dx[j] += inv_mass[j] * p * nx
+            out_dy[j] += inv_mass[j] * p * ny
+            out_da[j] += inv_inertia[j] * p * c_cnj[k]
+        else:
+            w = -1 - j
+            out_wall_ds[w] += wall_inv_mass[w] * p * (nx * wall_nx[w] + ny * wall_ny[w])
+    for _ in range(sweeps):
+        change = 0.0
+        largest = 0.0
+        for k in range(n_c):
+            g = c_gap[k]
+            target = -fraction * g if g < 0.0 else -g
+            i = c_i[k]
+            j = c_j[k]
+            nx = c_nx[k]
+            ny = c_ny[k]
+            dg = -(nx * out_dx[i] + ny * out_dy[i]) - c_cni[k] * out_da[i]
+            if j >= 0:
+                dg += nx * out_dx[j] + ny * out_dy[j] + c_cnj[k] * out_da[j]
+            else:
+                w = -1 - j
+                dg += out_wall_ds[w] * (nx * wall_nx[w] + ny * wall_ny[w])
+            p_old = work_p[k]
+            p = p_old - (dg - target) / c_wnn[k]
+            if p < 0.0:
+                p = 0.0
+            dp = p - p_old
+            if dp == 0.0:
+                if p > largest:
+                    largest = p
+                continue
+            work_p[k] = p
+            mi = inv_mass[i]
+            out_dx[i] -= mi * dp * nx
+            out_dy[i] -= mi * dp * ny
+            out_da[i] -= inv_inertia[i] * dp * c_cni[k]
+            if j >= 0:
+                mj = inv_mass[j]
+                out_dx[j] += mj * dp * nx
+                out_dy[j] += mj * dp * ny
+                out_da[j] += inv_inertia[j] * dp * c_cnj[k]
+            else:
+                w = -1 - j
+                out_wall_ds[w] += wall_inv_mass[w] * dp * (nx * wall_nx[w] + ny * wall_ny[w])
+            a = abs(dp)
+            if a > change:
+                change = a
+            if p > largest:
+                largest = p
+        if change <= 1e-12 * largest:
+            break
+    return n_pen
+
+
+def projected_displacements(
+    c_i: np.ndarray,
+    c_j: np.ndarray,
+    c_nx: np.ndarray,
+    c_ny: np.ndarray,
+    c_cni: np.ndarray,
+    c_cnj: np.ndarray,
+    c_wnn: np.ndarray,
+    c_gap: np.ndarray,
+    fraction: float,
+    inv_mass: np.ndarray,
+    inv_inertia: np.ndarray,
+    wall_nx: np.ndarray,
+    wall_ny: np.ndarray,
+    wall_inv_mass: np.ndarray,
+    sweeps: int = PROJECTION_SWEEPS,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(dx, dy, da) per body, ds per wall and the pseudo-impulses p per point (kg m) of
+    :func:`project`, in fresh arrays.
+
+    Contact arrays (n_c,), body arrays (n_bodies,), wall arrays (n_walls,).
+    """
+    n_c = c_gap.size
+    for name, a in (("c_i", c_i), ("c_j", c_j), ("c_nx", c_nx), ("c_ny", c_ny),
+                    ("c_cni", c_cni), ("c_cnj", c_cnj), ("c_wnn", c_wnn)):  # fmt: skip
+        if a.size < n_c:
+            raise ValueError(f"{name} has {a.size} entries, fewer than the {n_c} gaps")
+    nb = inv_mass.size
+    dx, dy, da = np.zeros(nb), np.zeros(nb), np.zeros(nb)
+    ds = np.zeros(wall_nx.size)
+    p = np.zeros(n_c)
+    project(n_c, c_i, c_j, c_nx, c_ny, c_cni, c_cnj, c_wnn, c_gap, float(fraction), int(sweeps),
+            inv_mass, inv_inertia, wall_nx, wall_ny, wall_inv_mass, dx, dy, da, ds,
+            p)  # fmt: skip
+    return dx, dy, da, ds, p

@@ -1,0 +1,180 @@
+"""cdsim.projection (solver.gap_recovery "position"): penetrations pushed out by moving
+positions, with the velocities, the contact forces and the kinetic energy untouched."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cdsim.model import WALL_FORCE, make_data, make_model
+from cdsim.projection import projected_displacements
+from cdsim.shapes import SHAPE_DISK, SHAPE_POLYGON
+from cdsim.simulate import contact_forces, detect, kinetic_energy, prepare, step
+
+D = 0.025  # m
+R = D / 2
+
+
+def _floor_disks(y, gravity, recovery_time, d=D):
+    n = len(y)
+    model = make_model(
+        shape=np.zeros(n), sides=np.zeros(n), diameter=np.full(n, d), density=2600.0,
+        wall_name=("floor",), wall_normal=[[0.0, 1.0]], gravity=(0.0, gravity), dt=1e-3,
+        mu_grain=0.4, mu_wall=0.4, tolerance=1e-10, gap_recovery_time=recovery_time,
+    )  # fmt: skip
+    return model, make_data(model, x=np.zeros(n), y=np.asarray(y), wall_point=[[0.0, 0.0]])
+
+
+@pytest.mark.parametrize("recovery_time", [0.02, 0.1])
+def test_a_sunk_disk_rises_by_the_fraction_each_step_with_its_velocity_untouched(recovery_time):
+    """A disk resting 10 % of R deep in the floor: each step takes off dt/T of the
+    penetration, exactly; its velocity stays zero (nothing pushes) and the contact carries
+    the weight on every step (the force is the dynamics', not the correction's)."""
+    g0 = 0.1 * R
+    model, data = _floor_disks([R - g0], -9.81, recovery_time)
+    f = model.dt / recovery_time
+    depth = g0
+    for _ in range(int(round(3 * recovery_time / model.dt))):
+        step(model, data)
+        depth *= 1.0 - f
+        assert R - data.body_y[0] == pytest.approx(depth, rel=1e-6, abs=1e-15)
+        assert abs(data.body_vy[0]) < 1e-9 and data.body_vx[0] == 0.0
+        fn, _ = contact_forces(model, data)
+        assert fn[: data.contacts.count].sum() == pytest.approx(model.body_mass[0] * 9.81, rel=1e-6)
+    assert 0.0 < R - data.body_y[0] < 0.051 * g0  # (1 - f)^(3T/dt) < e^-3 = 0.0498; never above
+
+
+def test_without_recovery_the_disk_stays_sunk():
+    model, data = _floor_disks([0.9 * R], -9.81, 0.0)
+    for _ in range(100):
+        step(model, data)
+    assert data.body_y[0] == pytest.approx(0.9 * R, rel=1e-9)
+
+
+def test_a_free_pair_separates_in_position_only():
+    """Two disks of different masses at rest, overlapping by g, no load: the gap closes by
+    the fraction f a step, displacements in inverse proportion to the masses (the centre
+    of mass stays put), velocities exactly zero, no kinetic energy ever."""
+    g, t_rec, d = 0.002, 0.05, (0.025, 0.04)
+    model = make_model(
+        shape=np.zeros(2), sides=np.zeros(2), diameter=np.array(d), density=2600.0, dt=1e-3,
+        mu_grain=0.4, tolerance=1e-12, gap_recovery_time=t_rec,
+    )  # fmt: skip
+    x1 = (d[0] + d[1]) / 2 - g
+    data = make_data(model, x=[0.0, x1], y=[0.0, 0.0])
+    m = model.body_mass
+    com = (m @ data.body_x) / m.sum()
+    f = model.dt / t_rec
+    depth = g
+    for _ in range(60):
+        x_before = data.body_x.copy()
+        step(model, data)
+        depth *= 1.0 - f
+        gap = data.body_x[1] - data.body_x[0] - (d[0] + d[1]) / 2
+        assert -gap == pytest.approx(depth, rel=1e-9)
+        dx = data.body_x - x_before
+        assert dx[0] < 0.0 < dx[1] and dx[0] * m[0] == pytest.approx(-dx[1] * m[1], rel=1e-9)
+        assert (m @ data.body_x) / m.sum() == pytest.approx(com, abs=1e-15)
+        assert np.all(data.body_vx == 0.0) and np.all(data.body_vy == 0.0)
+        assert np.all(data.body_omega == 0.0) and kinetic_energy(model, data) == 0.0
+        assert np.all(data.body_y == 0.0)
+
+
+def test_an_open_point_is_not_pushed_into_penetration():
+    """Disk B sunk g into the floor, disk C above it with an open gap smaller than what B
+    rises by: C is pushed up with B (the open point closes but is not pushed in, to the
+    accuracy of the capped sweeps: under 1 % of the step's correction f g), B's
+    penetration still loses the fraction f every step; without C in the way it would
+    rise as far, so B's rise is exact while C moves by f g - eps and then with B."""
+    g, t_rec = 0.1 * R, 0.02
+    model, data = _floor_disks([R - g, 0.0], 0.0, t_rec)
+    f = model.dt / t_rec
+    eps = 0.1 * f * g
+    data.body_y[1] = data.body_y[0] + D + eps
+    y_c = data.body_y[1]
+    depth = g
+    for _ in range(20):
+        step(model, data)
+        depth *= 1 - f
+        assert R - data.body_y[0] == pytest.approx(depth, rel=1e-9)
+        gap_bc = data.body_y[1] - data.body_y[0] - D
+        assert abs(gap_bc) < 0.01 * f * g  # in contact: neither pushed in nor left behind
+        assert np.all(data.body_vy == 0.0)
+    assert data.body_y[1] - y_c == pytest.approx(g - depth - eps, abs=0.01 * f * g)
+
+
+def test_a_force_driven_wall_gives_way_by_its_mass():
+    """A disk pressed into a force-driven wall of mass M, no load: the penetration loses the
+    fraction f, shared between disk and wall in inverse proportion to their masses."""
+    g, t_rec, mass = 0.05 * R, 0.05, 0.5
+    model = make_model(
+        shape=np.zeros(1), sides=np.zeros(1), diameter=np.full(1, D), density=2600.0,
+        wall_name=("top",), wall_normal=[[0.0, -1.0]], wall_mode=[WALL_FORCE],
+        wall_mass=[mass], dt=1e-3, tolerance=1e-12, gap_recovery_time=t_rec,
+    )  # fmt: skip
+    data = make_data(model, x=[0.0], y=[0.0], wall_point=[[0.0, R - g]])
+    step(model, data)
+    f = model.dt / t_rec
+    wall_up = data.wall_py[0] - (R - g)
+    disk_down = -data.body_y[0]
+    assert wall_up + disk_down == pytest.approx(f * g, rel=1e-9)
+    assert wall_up * mass == pytest.approx(disk_down * model.body_mass[0], rel=1e-9)
+    assert data.wall_vy[0] == 0.0 and data.body_vy[0] == 0.0
+
+
+def _cluster(seed):
+    """Disks and pentagons overlapping at random in free space (no walls, no load)."""
+    rng = np.random.default_rng(seed)
+    n = 12
+    shape = np.where(rng.random(n) < 0.5, SHAPE_DISK, SHAPE_POLYGON)
+    sides = np.where(shape == SHAPE_POLYGON, 5, 0)
+    diam = rng.uniform(0.02, 0.04, n)
+    side = 4
+    gx, gy = np.meshgrid(np.arange(side), np.arange(3))
+    x = gx.ravel()[:n] * 0.026 + rng.normal(0, 0.002, n)
+    y = gy.ravel()[:n] * 0.026 + rng.normal(0, 0.002, n)
+    model = make_model(shape=shape, sides=sides, diameter=diam, density=2600.0, dt=1e-3)
+    data = make_data(model, x=x, y=y, angle=rng.uniform(0, 2 * np.pi, n))
+    return model, data
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_projected_displacements_solve_the_complementarity_problem(seed):
+    """Oracle: with H and M^-1 assembled here (dense, from the contact points and the body
+    centres), the kernel's output satisfies d = M^-1 H p, p >= 0, dg = H^T d >= target and
+    p (dg - target) = 0, target = -f g for g < 0 and -g for g >= 0."""
+    model, data = _cluster(seed)
+    detect(model, data)
+    prepare(model, data)
+    buf = data.contacts
+    nc = buf.count
+    gap = buf.gap[:nc].copy()
+    assert (gap < 0).sum() >= 5  # the scene has penetrations to push out
+    i, j = buf.i[:nc].astype(np.int64), buf.j[:nc].astype(np.int64)
+    nx, ny = buf.nx[:nc], buf.ny[:nc]
+    ax, ay = buf.x[:nc] - data.body_x[i], buf.y[:nc] - data.body_y[i]
+    bx, by = buf.x[:nc] - data.body_x[j], buf.y[:nc] - data.body_y[j]
+    cni, cnj = ax * ny - ay * nx, bx * ny - by * nx
+    wnn = (model.body_inv_mass[i] + model.body_inv_inertia[i] * cni**2
+           + model.body_inv_mass[j] + model.body_inv_inertia[j] * cnj**2)  # fmt: skip
+    f = 0.1
+    dx, dy, da, _, p = projected_displacements(
+        i.astype(np.int32), j.astype(np.int32), nx, ny, cni, cnj, wnn, gap, f,
+        model.body_inv_mass, model.body_inv_inertia, np.zeros(0), np.zeros(0), np.zeros(0),
+        sweeps=20000,
+    )  # fmt: skip
+    nb = model.n_bodies
+    H = np.zeros((3 * nb, nc))  # generalised force on (x, y, angle) of each body per unit p
+    for k in range(nc):
+        H[3 * i[k] : 3 * i[k] + 3, k] -= (nx[k], ny[k], cni[k])
+        H[3 * j[k] : 3 * j[k] + 3, k] += (nx[k], ny[k], cnj[k])
+    minv = np.ravel(np.column_stack([model.body_inv_mass] * 2 + [model.body_inv_inertia]))
+    d = minv * (H @ p)
+    assert np.allclose(np.ravel(np.column_stack([dx, dy, da])), d, rtol=0, atol=1e-15)
+    dg = H.T @ d
+    target = np.where(gap < 0.0, -f * gap, -gap)
+    scale = np.abs(target).max()
+    assert np.all(p >= 0.0)
+    assert np.all(dg - target >= -1e-9 * scale)
+    assert np.all(np.abs(p * (dg - target)) <= 1e-9 * scale * p.max())
+    assert np.any(p > 0.0)
