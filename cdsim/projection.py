@@ -45,6 +45,7 @@ import numpy as np
 from numba import njit
 
 PROJECTION_SWEEPS = 10  # projected Gauss-Seidel sweeps a step (the targets are tiny: f g)
+PROJECTION_SOFTNESS = 0.01  # s: compliance of a penetrated point, relative to its W_nn
 
 
 @njit(cache=True)
@@ -74,7 +75,7 @@ def end_gaps(
 
 @njit(cache=True)
 def project(
-    n_c, c_i, c_j, c_nx, c_ny, c_cni, c_cnj, c_wnn, c_gap, fraction, sweeps,
+    n_c, c_i, c_j, c_nx, c_ny, c_cni, c_cnj, c_wnn, c_gap, fraction, softness, sweeps,
     inv_mass, inv_inertia, wall_nx, wall_ny, wall_inv_mass,
     out_dx, out_dy, out_da, out_wall_ds, work_p,
 ):  # fmt: skip
@@ -124,7 +125,12 @@ def project(
         largest = 0.0
         for k in range(n_c):
             g = c_gap[k]
-            target = -fraction * g if g < 0.0 else -g
+            if g < 0.0:  # soft: dg - (1 + s) f |g| + s W p = 0 at the fixed point
+                target = -(1.0 + softness) * fraction * g
+                soft = softness
+            else:  # hard: an open point is not pushed into penetration
+                target = -g
+                soft = 0.0
             i = c_i[k]
             j = c_j[k]
             nx = c_nx[k]
@@ -136,7 +142,7 @@ def project(
                 w = -1 - j
                 dg += out_wall_ds[w] * (nx * wall_nx[w] + ny * wall_ny[w])
             p_old = work_p[k]
-            p = p_old - (dg - target) / c_wnn[k]
+            p = p_old - (dg - target + soft * c_wnn[k] * p_old) / ((1.0 + soft) * c_wnn[k])
             if p < 0.0:
                 p = 0.0
             dp = p - p_old
@@ -183,6 +189,7 @@ def projected_displacements(
     wall_ny: np.ndarray,
     wall_inv_mass: np.ndarray,
     sweeps: int = PROJECTION_SWEEPS,
+    softness: float = PROJECTION_SOFTNESS,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(dx, dy, da) per body, ds per wall and the pseudo-impulses p per point (kg m) of
     :func:`project`, in fresh arrays.
@@ -198,7 +205,8 @@ def projected_displacements(
     dx, dy, da = np.zeros(nb), np.zeros(nb), np.zeros(nb)
     ds = np.zeros(wall_nx.size)
     p = np.zeros(n_c)
-    project(n_c, c_i, c_j, c_nx, c_ny, c_cni, c_cnj, c_wnn, c_gap, float(fraction), int(sweeps),
+    project(n_c, c_i, c_j, c_nx, c_ny, c_cni, c_cnj, c_wnn, c_gap, float(fraction),
+            float(softness), int(sweeps),
             inv_mass, inv_inertia, wall_nx, wall_ny, wall_inv_mass, dx, dy, da, ds,
             p)  # fmt: skip
     return dx, dy, da, ds, p

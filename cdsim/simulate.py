@@ -335,7 +335,7 @@ def project_positions(model: Model, data: Data) -> int:
     )  # fmt: skip
     n_pen = projection.project(
         nc, ci, cj, work.nx, work.ny, work.cni, work.cnj, work.wnn, gap,
-        model.dt / model.gap_recovery_time,
+        model.dt / model.gap_recovery_time, projection.PROJECTION_SOFTNESS,
         projection.PROJECTION_SWEEPS, model.body_inv_mass, model.body_inv_inertia,
         model.wall_nx, model.wall_ny, model.wall_inv_mass, work.proj_dx, work.proj_dy,
         work.proj_da, work.proj_ds, work.proj_p,

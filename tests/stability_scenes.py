@@ -30,7 +30,9 @@ whether it is *closed* (no gravity, no moving or force-driven wall: no external 
    v_sig`` is the solver's share: ``v_sig`` is the largest violation
    ``max(0, -(u_n+ + max(0, g_m) / (theta h)))`` of the Signorini condition that the NLGS
    left at the step's contact points (recomputed here from the end-of-step velocities);
-   it is zero for an exact solve and scales with ``model.tolerance``. ``e = ROUND_OFF x
+   it is zero for an exact solve and scales with ``model.tolerance``; with the position
+   projection (:mod:`cdsim.projection`) ``s`` also holds :func:`projection_trade`,
+   ``2 f p_max``, what one step's projection may push into a point. ``e = ROUND_OFF x
    (largest coordinate + smallest radius)`` is round-off. With an exact solve the bound
    is the documented one; a pair missing from the contact set, a wrong normal or gap or
    a wrong integration shows as an excess.
@@ -290,12 +292,34 @@ def _engine_points(model: Model, data: Data, i: int, j: int) -> str:
     return "[" + ", ".join(pts) + "]" if pts else "none"
 
 
+def projection_trade(model: Model, s0: _State) -> float:
+    """2 f p_max: what the position projection may push into a point in one step (m).
+
+    f = h / T, p_max the deepest penetration at the start of the step (pairs and walls);
+    0 without the projection. Where the projection's problem is infeasible (a box too
+    small for its grains) or a penetrated point, soft, passes a push on, the correction of
+    one point moves others by a share of it: measured up to 1.7 f p_max in the closed
+    overlapped box (T = 0.05 s, PROJECTION_SOFTNESS 0.01).
+    """
+    t = model.gap_recovery_time
+    if t <= 0.0 or model.gap_recovery != "position":
+        return 0.0
+    deepest = 0.0
+    i, j = close_pairs(model, s0.x, s0.y)
+    if i.size:
+        deepest = max(deepest, float(np.max(pair_penetrations(model, s0.x, s0.y, s0.a, i, j))))
+    if model.n_walls:
+        pw = wall_penetrations(model, s0.x, s0.y, s0.a, s0.wpx, s0.wpy)
+        deepest = max(deepest, float(pw.max()))
+    return 2.0 * (model.dt / t) * deepest
+
+
 def penetration_check(model: Model, s0: _State, data: Data, round_off: float) -> StepCheck:
     """Criterion 2 for the step that took the state s0 to data."""
     h, th = model.dt, model.theta
     R = model.body_radius
     x1, y1, a1 = data.body_x, data.body_y, data.body_angle
-    slack = th * h * signorini_violation(model, s0, data)
+    slack = th * h * signorini_violation(model, s0, data) + projection_trade(model, s0)
     out = StepCheck(-math.inf, -math.inf, slack, 0.0, "")
     best = None
     curv = 0.5 * R * (th * h * data.body_omega) ** 2 if model.has_polygons else np.zeros(R.size)
@@ -608,7 +632,8 @@ def tall_column(n: int = 100, steps: int = 600, d: float = 0.02) -> Scene:
                  note="gravity: not closed")  # fmt: skip
 
 
-def pentagon_jam(n: int = 100, steps: int = 600, sigma: float = 1e4, seed: int = 0) -> Scene:
+def pentagon_jam(n: int = 100, steps: int = 600, sigma: float = 1e4, seed: int = 0,
+                 recovery: float = 0.0) -> Scene:  # fmt: skip
     """Pentagons (d 2-3 cm) in a box compressed by a force-driven top wall to a jammed state.
 
     No gravity. Loose random placement (circumscribed circles apart); the top wall carries
@@ -626,7 +651,7 @@ def pentagon_jam(n: int = 100, steps: int = 600, sigma: float = 1e4, seed: int =
                        wall_name=BOX_NAMES, wall_normal=BOX_NORMALS,
                        wall_mode=[WALL_FIXED, WALL_FORCE, WALL_FIXED, WALL_FIXED],
                        wall_mass=[0.0, wall_mass, 0.0, 0.0], mu_grain=0.4, mu_wall=0.0,
-                       dt=1e-3)  # fmt: skip
+                       dt=1e-3, gap_recovery_time=recovery)  # fmt: skip
     data = make_data(model, x=x, y=y, angle=ang, wall_point=box_points(width, height),
                      wall_force=[0.0, sigma * width, 0.0, 0.0])  # fmt: skip
     return Scene("pentagons jammed by a force wall", model, data, steps, closed=False,
@@ -634,12 +659,15 @@ def pentagon_jam(n: int = 100, steps: int = 600, sigma: float = 1e4, seed: int =
 
 
 def initial_overlaps(rows: int = 14, cols: int = 14, steps: int = 400, overlap: float = 0.1,
-                     speed: float = 0.05, seed: int = 0) -> Scene:  # fmt: skip
+                     speed: float = 0.05, seed: int = 0,
+                     recovery: float = 0.0) -> Scene:  # fmt: skip
     """Equal disks on a triangular lattice, each neighbour pair and wall overlapping by 10% R.
 
     Pitch 2R - overlap R, walls overlap the outer disks by overlap R; small random velocities,
     no gravity, fixed walls (closed: IQS never pushes penetrations apart, so nothing may be
-    expelled and the energy must not rise).
+    expelled and the energy must not rise). With `recovery` T > 0 the position projection
+    tries to push the overlaps out of a box too small for the grains (infeasible): it may
+    only move them around, within criterion 2's trade term, and never add kinetic energy.
     """
     R = 0.01
     pitch = 2 * R - overlap * R
@@ -648,13 +676,14 @@ def initial_overlaps(rows: int = 14, cols: int = 14, steps: int = 400, overlap: 
     width = float(x.max()) + R - overlap * R
     height = float(y.max()) + R - overlap * R
     model = _disks(np.full(n, 2 * R), wall_name=BOX_NAMES, wall_normal=BOX_NORMALS, mu_grain=0.4,
-                   mu_wall=0.4, dt=1e-3)  # fmt: skip
+                   mu_wall=0.4, dt=1e-3, gap_recovery_time=recovery)  # fmt: skip
     vx, vy, om = _random_velocities(n, seed, speed, np.full(n, R))
     data = make_data(model, x=x, y=y, vx=vx, vy=vy, omega=om, wall_point=box_points(width, height))
     return Scene(f"initial overlaps {overlap:.0%} R", model, data, steps, closed=True)
 
 
-def steady_piston(n: int = 200, steps: int = 3000, force: float = 100.0, seed: int = 1) -> Scene:
+def steady_piston(n: int = 200, steps: int = 3000, force: float = 100.0, seed: int = 1,
+                  recovery: float = 0.0) -> Scene:  # fmt: skip
     """Disks (d 2-2.8 cm) in a box under a force-driven top piston (10 kg) for many steps."""
     rng = np.random.default_rng(seed)
     side = int(math.ceil(math.sqrt(n)))
@@ -666,7 +695,8 @@ def steady_piston(n: int = 200, steps: int = 3000, force: float = 100.0, seed: i
     diam = rng.uniform(0.02, 0.028, n)
     model = _disks(diam, wall_name=BOX_NAMES, wall_normal=BOX_NORMALS,
                    wall_mode=[WALL_FIXED, WALL_FORCE, WALL_FIXED, WALL_FIXED],
-                   wall_mass=[0.0, 10.0, 0.0, 0.0], mu_grain=0.4, mu_wall=0.0, dt=1e-3)  # fmt: skip
+                   wall_mass=[0.0, 10.0, 0.0, 0.0], mu_grain=0.4, mu_wall=0.0, dt=1e-3,
+                   gap_recovery_time=recovery)  # fmt: skip
     pts = box_points(L, L + 0.01)
     data = make_data(model, x=x, y=y, wall_point=pts, wall_force=[0.0, force, 0.0, 0.0])
     return Scene(f"steady piston {steps} steps", model, data, steps, closed=False,
@@ -720,4 +750,12 @@ CASES = (
     Case("initial overlaps", initial_overlaps, dict(rows=18, cols=18, steps=500),
          dict(rows=5, cols=5, steps=200), 60.0),
     Case("steady piston", steady_piston, dict(n=200, steps=3000), dict(n=30, steps=300), 120.0),
+    # the position projection (solver.gap_recovery_time, the study's 0.05 s)
+    Case("initial overlaps, projected", initial_overlaps,
+         dict(rows=18, cols=18, steps=500, recovery=0.05),
+         dict(rows=5, cols=5, steps=200, recovery=0.05), 60.0),
+    Case("pentagons jammed, projected", pentagon_jam, dict(n=150, steps=800, recovery=0.05),
+         dict(n=16, steps=200, recovery=0.05), 120.0),
+    Case("steady piston, projected", steady_piston, dict(n=200, steps=3000, recovery=0.05),
+         dict(n=30, steps=300, recovery=0.05), 120.0),
 )  # fmt: skip

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from cdsim.model import WALL_FORCE, make_data, make_model
-from cdsim.projection import projected_displacements
+from cdsim.projection import PROJECTION_SOFTNESS, projected_displacements
 from cdsim.shapes import SHAPE_DISK, SHAPE_POLYGON
 from cdsim.simulate import contact_forces, detect, kinetic_energy, prepare, step
 
@@ -82,25 +82,27 @@ def test_a_free_pair_separates_in_position_only():
 
 def test_an_open_point_is_not_pushed_into_penetration():
     """Disk B sunk g into the floor, disk C above it with an open gap smaller than what B
-    rises by: C is pushed up with B (the open point closes but is not pushed in, to the
-    accuracy of the capped sweeps: under 1 % of the step's correction f g), B's
-    penetration still loses the fraction f every step; without C in the way it would
-    rise as far, so B's rise is exact while C moves by f g - eps and then with B."""
+    rises by: C is pushed up with B, and B's penetration loses the fraction f every step,
+    less what the softness of a penetrated point gives way to pushing C (under 2 % of the
+    correction with PROJECTION_SOFTNESS 0.01). The B-C point, once touching, is soft too:
+    it is pushed in by at most 1 % of B's penetration (0.7 % measured, then it shrinks)."""
     g, t_rec = 0.1 * R, 0.02
     model, data = _floor_disks([R - g, 0.0], 0.0, t_rec)
     f = model.dt / t_rec
     eps = 0.1 * f * g
     data.body_y[1] = data.body_y[0] + D + eps
-    y_c = data.body_y[1]
-    depth = g
-    for _ in range(20):
+    assert PROJECTION_SOFTNESS <= 0.01
+    worst = 0.0
+    for _ in range(40):
+        before = R - data.body_y[0]
         step(model, data)
-        depth *= 1 - f
-        assert R - data.body_y[0] == pytest.approx(depth, rel=1e-9)
+        rise = before - (R - data.body_y[0])
+        assert 0.98 * f * before < rise <= f * before * (1 + 1e-9)
         gap_bc = data.body_y[1] - data.body_y[0] - D
-        assert abs(gap_bc) < 0.01 * f * g  # in contact: neither pushed in nor left behind
+        assert abs(gap_bc) < 0.01 * g  # in contact: not left behind, barely pushed in
+        worst = min(worst, gap_bc)
         assert np.all(data.body_vy == 0.0)
-    assert data.body_y[1] - y_c == pytest.approx(g - depth - eps, abs=0.01 * f * g)
+    assert gap_bc > 0.9 * worst  # and the soft point's penetration is shrinking at the end
 
 
 def test_a_force_driven_wall_gives_way_by_its_mass():
@@ -141,8 +143,9 @@ def _cluster(seed):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_projected_displacements_solve_the_complementarity_problem(seed):
     """Oracle: with H and M^-1 assembled here (dense, from the contact points and the body
-    centres), the kernel's output satisfies d = M^-1 H p, p >= 0, dg = H^T d >= target and
-    p (dg - target) = 0, target = -f g for g < 0 and -g for g >= 0."""
+    centres), the kernel's output satisfies d = M^-1 H p, p >= 0, w >= 0 and p w = 0 with
+    w = dg - target + s W_nn p, dg = H^T d: for a penetration (g < 0) target = -(1 + s) f g
+    (s the softness), for an open point target = -g and no softness (hard)."""
     model, data = _cluster(seed)
     detect(model, data)
     prepare(model, data)
@@ -172,9 +175,12 @@ def test_projected_displacements_solve_the_complementarity_problem(seed):
     d = minv * (H @ p)
     assert np.allclose(np.ravel(np.column_stack([dx, dy, da])), d, rtol=0, atol=1e-15)
     dg = H.T @ d
-    target = np.where(gap < 0.0, -f * gap, -gap)
+    s = PROJECTION_SOFTNESS
+    pen = gap < 0.0
+    target = np.where(pen, -(1.0 + s) * f * gap, -gap)
+    w = dg - target + np.where(pen, s * wnn * p, 0.0)
     scale = np.abs(target).max()
     assert np.all(p >= 0.0)
-    assert np.all(dg - target >= -1e-9 * scale)
-    assert np.all(np.abs(p * (dg - target)) <= 1e-9 * scale * p.max())
+    assert np.all(w >= -1e-9 * scale)
+    assert np.all(np.abs(p * w) <= 1e-9 * scale * p.max())
     assert np.any(p > 0.0)
