@@ -26,17 +26,27 @@ pseudo-impulses p >= 0 (kg m) give the displacements d = M^-1 H p
 (d_x, d_y, d_angle per body; along its normal for a force-driven wall), and
 each point's gap changes by dg = n . (d_j - d_i) + c_nj da_j - c_ni da_i.
 With g the end-of-step gap (g_m + theta h u_n+, the predicted gap moved by the
-solved velocities), the targets are dg >= -f g for a penetration (g < 0)
-and dg >= -g for an open point: a linear complementarity problem
-p (dg - target) = 0, swept by projected Gauss-Seidel,
-p <- max(0, p - (dg - target) / W_nn), for a few sweeps from the previous
-step's pseudo-impulses (warm start by contact key, as for the impulses: a
-loaded point's correction changes little from step to step, and a chain of
-points, cold, would need as many sweeps as it has links). An infeasible problem
-(a closed box too small for its grains) cannot hurt: the sweeps are capped,
-the displacements are of order f g, and nothing enters the velocities.
+solved velocities), an open point (g >= 0) is hard, w = dg + g >= 0, and a
+penetration is soft, w = dg - (1 + s) f |g| + s W_nn p >= 0 (s the softness,
+PROJECTION_SOFTNESS): a linear complementarity problem p >= 0, w >= 0, p w = 0,
+swept by projected Gauss-Seidel, p <- max(0, p - w / ((1 + s) W_nn)), for a few
+sweeps from the previous step's pseudo-impulses (warm start by contact key, as
+for the impulses: a loaded point's correction changes little from step to step,
+and a chain of points, cold, would need as many sweeps as it has links).
+A lone penetration loses exactly f |g|; one that must push others gives way by
+s W_nn p. Why soft: when the targets cannot all be met (a box too small for its
+grains, a chain held between two walls that cannot move) the hard problem has no
+solution, its pseudo-impulses grow without bound from step to step under the
+warm start, and the grains are thrown about (closed overlapped box, 500 steps,
+T = 0.05 s: deepest penetration 0.112 -> 1.94 R); the soft problem always has
+one (W + s diag W is positive definite on the penetrated points), and the same
+box ends at 0.164 R (s = 0.01; 0.155 with s = 1, 0.211 with s = 0.001). s is
+kept small because a long chain passes its push through soft points: 400
+pentagons sheared to eq = 0.2 with T = 0.05 s keep a deepest penetration of
+0.0094 R with s = 0.01 against 0.0045 hard, 0.0136 with s = 0.1 and 0.0168 with
+s = 1 (the run without projection: 0.0885).
 Since d = M^-1 H p with H p summing to zero over a grain pair, the centre of
-mass of an isolated group does not move.
+mass of an isolated group does not move; nothing enters the velocities.
 """
 
 from __future__ import annotations
