@@ -369,7 +369,7 @@ def run_config(
     True for a record) and :class:`RunWriteError` when a write fails; either way the
     file keeps every complete record and ``resume=True`` continues it bit for bit.
     """
-    from .runfile import RunFileError, RunWriter, read_run
+    from .runfile import RunFileError, RunWriter, clear_stale_lock, read_run
 
     out = Path(out)
     scene = build_scene(config)
@@ -390,6 +390,7 @@ def run_config(
             stage_state = restore_state(data, st)
         if same and stage_state.done and stage_state.index == len(config.stages) - 1:
             rep.say(f"{out}: run already complete")  # the file is not even opened for writing
+            clear_stale_lock(out)  # of a writer killed while closing it
             return out
         writer, n_written = RunWriter.resume(out, config_hash=chash)  # refuses another config
         if n_written != n:

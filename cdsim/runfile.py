@@ -316,6 +316,35 @@ def _remove_stale_tmps(path: Path) -> None:
             p.unlink(missing_ok=True)
 
 
+def clear_stale_lock(path: str | os.PathLike) -> bool:
+    """Remove the hidden writer's lock beside path if no live process holds it.
+
+    A writer killed after its last record (while closing) leaves its lock file; a
+    resume of the complete run never opens a writer, so it clears it here. Returns
+    whether a lock file was removed (False too when a live writer holds it).
+    """
+    path = Path(path)
+    lock = path.with_name(f".{path.name}.lock")
+    try:
+        fd = os.open(lock, os.O_RDWR)
+    except FileNotFoundError:
+        return False
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            return False  # a live writer holds it
+        try:
+            if os.stat(lock).st_ino != os.fstat(fd).st_ino:
+                return False  # replaced meanwhile by a new writer's
+        except FileNotFoundError:
+            return False
+        lock.unlink(missing_ok=True)
+        return True
+    finally:
+        os.close(fd)
+
+
 def _is_string_array(a: np.ndarray) -> bool:
     return a.dtype.kind in "USO"
 

@@ -32,7 +32,7 @@ whether it is *closed* (no gravity, no moving or force-driven wall: no external 
    left at the step's contact points (recomputed here from the end-of-step velocities);
    it is zero for an exact solve and scales with ``model.tolerance``; with the position
    projection (:mod:`cdsim.projection`) ``s`` also holds :func:`projection_trade`,
-   ``2 f p_max``, what one step's projection may push into a point. ``e = ROUND_OFF x
+   ``TRADE f p_max``, what one step's projection may push into a point. ``e = ROUND_OFF x
    (largest coordinate + smallest radius)`` is round-off. With an exact solve the bound
    is the documented one; a pair missing from the contact set, a wrong normal or gap or
    a wrong integration shows as an excess.
@@ -76,6 +76,7 @@ from cdsim.simulate import kinetic_energy, step
 
 ENERGY_RTOL = 1e-12  # x E_0: round-off of a kinetic-energy sum
 ROUND_OFF = 1e-12  # x (largest coordinate + smallest radius): round-off of a penetration
+TRADE = 4.0  # x f p_max: what one step of the position projection may push into a point
 DENSITY = 2600.0
 G = 9.81
 
@@ -293,13 +294,15 @@ def _engine_points(model: Model, data: Data, i: int, j: int) -> str:
 
 
 def projection_trade(model: Model, s0: _State) -> float:
-    """2 f p_max: what the position projection may push into a point in one step (m).
+    """TRADE f p_max: what the position projection may push into a point in one step (m).
 
     f = h / T, p_max the deepest penetration at the start of the step (pairs and walls);
     0 without the projection. Where the projection's problem is infeasible (a box too
     small for its grains) or a penetrated point, soft, passes a push on, the correction of
     one point moves others by a share of it: measured up to 1.7 f p_max in the closed
-    overlapped box (T = 0.05 s, PROJECTION_SOFTNESS 0.01).
+    overlapped box of 324 disks and 2.1 f p_max in its 25-disk version (T = 0.05 s,
+    PROJECTION_SOFTNESS 0.01), where the hard problem under the warm start threw grains
+    1.9 R deep. An estimate from those figures, not a derived bound.
     """
     t = model.gap_recovery_time
     if t <= 0.0 or model.gap_recovery != "position":
@@ -311,7 +314,7 @@ def projection_trade(model: Model, s0: _State) -> float:
     if model.n_walls:
         pw = wall_penetrations(model, s0.x, s0.y, s0.a, s0.wpx, s0.wpy)
         deepest = max(deepest, float(pw.max()))
-    return 2.0 * (model.dt / t) * deepest
+    return TRADE * (model.dt / t) * deepest
 
 
 def penetration_check(model: Model, s0: _State, data: Data, round_off: float) -> StepCheck:

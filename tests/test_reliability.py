@@ -274,6 +274,7 @@ def test_resume_of_a_complete_run_changes_nothing(tiny, tmp_path):
     path = tmp_path / "complete.h5"
     shutil.copy2(ref, path)
     before = (path.read_bytes(), path.stat().st_mtime_ns)
+    (tmp_path / ".complete.h5.lock").write_bytes(b"")  # of a writer killed while closing
     rc, out, err = _run(cfg, path, "--resume")
     assert rc == 0, err
     assert "run already complete" in out + err
