@@ -10,9 +10,11 @@ for `--compaction` seconds of simulated time, then biaxial compression (top wall
     python scripts/bench_engine.py --shape polygon       # 1000 pentagons
     python scripts/bench_engine.py --n 10000 --compaction 0.2 --biaxial 50
     python scripts/bench_engine.py --threads 1,2         # one thread against two
+    python scripts/bench_engine.py --gap-recovery-times 0,0.05  # the projection's cost
 
-With `--threads 1,2` (the default is 1, the config's default) each phase is
-run from the same state once per `solver.threads` setting, interleaved in
+With `--threads 1,2` (the default is 1, the config's default) or several
+`--gap-recovery-times` each phase is run from the same state once per setting
+(every combination of the two), interleaved in
 chunks of `--chunk` steps, so the ratio of their times is measured under the
 same machine load even on a shared, noisy machine. The two settings sweep in
 different orders (2 cuts the bodies in two parts), so their iteration counts
@@ -73,12 +75,19 @@ def build(shape: str, n: int, dt: float, tol: float, seed: int, relaxation: floa
     return model, data, wall_mass
 
 
-def phase(model, data, steps: int, sigma0: float, threads=(1,), chunk: int = 10):
-    """Run `steps` steps once per thread count, interleaved by chunks; one result dict each.
+def phase(model, data, steps: int, sigma0: float, variants=((1, 0.0),), chunk: int = 10):
+    """Run `steps` steps once per variant (solver.threads, solver.gap_recovery_time),
+    interleaved by chunks; one result dict each.
 
-    Returns ({threads: result}, the first run's final data).
+    Returns ({variant: result}, the first run's final data).
     """
-    runs = {t: (dataclasses.replace(model, threads=t), copy.deepcopy(data)) for t in threads}
+    runs = {
+        (t, rec_t): (
+            dataclasses.replace(model, threads=t, gap_recovery_time=rec_t), copy.deepcopy(data)
+        )
+        for t, rec_t in variants
+    }  # fmt: skip
+    threads = tuple(runs)
     rec = {t: ([], [], []) for t in threads}
     done = 0
     while done < steps:
@@ -120,10 +129,15 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--relaxation", type=float, default=1.0, help="NLGS relaxation omega")
     ap.add_argument("--threads", default="1", help="comma-separated solver.threads (1, 2)")
+    ap.add_argument("--gap-recovery-times", default="0",
+                    help="comma-separated solver.gap_recovery_time, s (0: off; position "
+                         "projection otherwise)")  # fmt: skip
     ap.add_argument("--chunk", type=int, default=10, help="steps per interleaved chunk")
     ap.add_argument("--out", default="bench-results/engine.csv")
     a = ap.parse_args()
-    threads = tuple(int(t) for t in a.threads.split(","))
+    threads = tuple(
+        (int(t), float(r)) for t in a.threads.split(",") for r in a.gap_recovery_times.split(",")
+    )  # fmt: skip
     model, data, wall_mass = build(a.shape, a.n, a.dt, a.tol, a.seed, a.relaxation)
     # compile outside the timings
     m_iso = stage_model(model, "isotropic", wall_mass, 1)
@@ -140,13 +154,15 @@ def main() -> None:
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     header = ["shape", "n", "dt", "tol", "relaxation", "phase", "steps", "ms_per_step_mean",
               "ms_per_step_median", "iterations_mean", "contacts_mean", "updates_per_s",
-              "ns_per_update", "lmgc90_ms", "speedup", "host", "threads"]  # fmt: skip
+              "ns_per_update", "lmgc90_ms", "speedup", "host", "threads",
+              "gap_recovery_time"]  # fmt: skip
     if os.path.exists(a.out):
         with open(a.out, newline="") as f:
             if next(csv.reader(f), None) != header:  # an older layout: keep it aside
                 os.replace(a.out, a.out + ".old")
     new = not os.path.exists(a.out)
     base = {ph: r["ms_per_step_mean"] for ph, _, t, r in rows if t == threads[0]}
+    t0, r0 = threads[0]
     with open(a.out, "a", newline="") as f:
         w = csv.writer(f)
         if new:
@@ -156,17 +172,18 @@ def main() -> None:
             speed = ref[0] / r["ms_per_step_mean"] if ref else float("nan")
             vs = base[ph] / r["ms_per_step_mean"]
             print(
-                f"{a.shape:7s} n={a.n:6d} w={a.relaxation:.2f} {ph:9s} steps={steps:5d} t={t} "
+                f"{a.shape:7s} n={a.n:6d} w={a.relaxation:.2f} {ph:9s} steps={steps:5d} "
+                f"t={t[0]} T={t[1]:g} "
                 f"{r['ms_per_step_mean']:8.2f} ms/step (median {r['ms_per_step_median']:.2f}) "
                 f"it={r['iterations_mean']:7.1f} contacts={r['contacts_mean']:8.1f} "
                 f"{r['updates_per_s']:.3e} updates/s ({r['ns_per_update']:.1f} ns)"
                 + (f"  LMGC90 {ref[0]:.0f} ms, {ref[1]} it -> x{speed:.2f}" if ref else "")
-                + (f"  ({vs:.2f}x threads={threads[0]})" if t != threads[0] else "")
+                + (f"  ({vs:.2f}x t={t0} T={r0:g})" if t != threads[0] else "")
             )
             w.writerow([a.shape, a.n, a.dt, a.tol, a.relaxation, ph, steps, r["ms_per_step_mean"],
                         r["ms_per_step_median"], r["iterations_mean"], r["contacts_mean"],
                         r["updates_per_s"], r["ns_per_update"], ref[0] if ref else "",
-                        speed, platform.node(), t])  # fmt: skip
+                        speed, platform.node(), t[0], t[1]])  # fmt: skip
 
 
 if __name__ == "__main__":
