@@ -58,6 +58,49 @@ PROJECTION_SWEEPS = 10  # projected Gauss-Seidel sweeps a step (the targets are 
 PROJECTION_SOFTNESS = 0.01  # s: compliance of a penetrated point, relative to its W_nn
 
 
+@njit(cache=True, inline="always")
+def _normal_change(k, c_i, c_j, c_nx, c_ny, c_cni, c_cnj, ux, uy, ua, wall_ux, wall_uy):
+    """n . (u_j - u_i) + c_nj a_j - c_ni a_i at point k: the rate of its gap for velocities
+    (u, a = omega), or its change for displacements (u = d, a = d_angle); wall_u the
+    motion of the wall for a wall point (j = -1 - wall)."""
+    i = c_i[k]
+    j = c_j[k]
+    nx = c_nx[k]
+    ny = c_ny[k]
+    du = -(nx * ux[i] + ny * uy[i]) - c_cni[k] * ua[i]
+    if j >= 0:
+        du += nx * ux[j] + ny * uy[j] + c_cnj[k] * ua[j]
+    else:
+        w = -1 - j
+        du += nx * wall_ux[w] + ny * wall_uy[w]
+    return du
+
+
+@njit(cache=True, inline="always")
+def _push(
+    k, p, c_i, c_j, c_nx, c_ny, c_cni, c_cnj, inv_mass, inv_inertia, wall_nx, wall_ny,
+    wall_inv_mass, dx, dy, da, wall_dx, wall_dy,
+):  # fmt: skip
+    """d += M^-1 H_k p: the displacements of the pseudo-impulse p at point k (bodies; a
+    force-driven wall along its normal)."""
+    i = c_i[k]
+    j = c_j[k]
+    nx = c_nx[k]
+    ny = c_ny[k]
+    dx[i] -= inv_mass[i] * p * nx
+    dy[i] -= inv_mass[i] * p * ny
+    da[i] -= inv_inertia[i] * p * c_cni[k]
+    if j >= 0:
+        dx[j] += inv_mass[j] * p * nx
+        dy[j] += inv_mass[j] * p * ny
+        da[j] += inv_inertia[j] * p * c_cnj[k]
+    else:
+        w = -1 - j
+        ds = wall_inv_mass[w] * p * (nx * wall_nx[w] + ny * wall_ny[w])
+        wall_dx[w] += ds * wall_nx[w]
+        wall_dy[w] += ds * wall_ny[w]
+
+
 @njit(cache=True)
 def end_gaps(
     n_c, c_i, c_j, c_nx, c_ny, c_cni, c_cnj, c_gap_m, theta_h,
@@ -70,16 +113,7 @@ def end_gaps(
     sweep-local body numbers (with one part, the bodies themselves).
     """
     for k in range(n_c):
-        i = c_i[k]
-        j = c_j[k]
-        nx = c_nx[k]
-        ny = c_ny[k]
-        un = -(nx * vx[i] + ny * vy[i]) - c_cni[k] * om[i]
-        if j >= 0:
-            un += nx * vx[j] + ny * vy[j] + c_cnj[k] * om[j]
-        else:
-            w = -1 - j
-            un += nx * wall_vx[w] + ny * wall_vy[w]
+        un = _normal_change(k, c_i, c_j, c_nx, c_ny, c_cni, c_cnj, vx, vy, om, wall_vx, wall_vy)
         out_gap[k] = c_gap_m[k] + theta_h * un
 
 
@@ -103,33 +137,23 @@ def project(
     out_dx[:] = 0.0
     out_dy[:] = 0.0
     out_da[:] = 0.0
-    out_wall_ds[:] = 0.0
+    n_w = out_wall_ds.size
+    wall_dx = np.zeros(n_w)
+    wall_dy = np.zeros(n_w)
     n_pen = 0
     for k in range(n_c):
         if c_gap[k] < 0.0:
             n_pen += 1
     if n_pen == 0:
+        out_wall_ds[:] = 0.0
         for k in range(n_c):
             work_p[k] = 0.0
         return 0
     for k in range(n_c):  # displacements of the warm start, d = M^-1 H p
-        p = work_p[k]
-        if p == 0.0:
-            continue
-        i = c_i[k]
-        j = c_j[k]
-        nx = c_nx[k]
-        ny = c_ny[k]
-        out_dx[i] -= inv_mass[i] * p * nx
-        out_dy[i] -= inv_mass[i] * p * ny
-        out_da[i] -= inv_inertia[i] * p * c_cni[k]
-        if j >= 0:
-            out_dx[j] += inv_mass[j] * p * nx
-            out_dy[j] += inv_mass[j] * p * ny
-            out_da[j] += inv_inertia[j] * p * c_cnj[k]
-        else:
-            w = -1 - j
-            out_wall_ds[w] += wall_inv_mass[w] * p * (nx * wall_nx[w] + ny * wall_ny[w])
+        if work_p[k] != 0.0:
+            _push(k, work_p[k], c_i, c_j, c_nx, c_ny, c_cni, c_cnj, inv_mass, inv_inertia,
+                  wall_nx, wall_ny, wall_inv_mass, out_dx, out_dy, out_da, wall_dx,
+                  wall_dy)  # fmt: skip
     for _ in range(sweeps):
         change = 0.0
         largest = 0.0
@@ -141,45 +165,26 @@ def project(
             else:  # hard: an open point is not pushed into penetration
                 target = -g
                 soft = 0.0
-            i = c_i[k]
-            j = c_j[k]
-            nx = c_nx[k]
-            ny = c_ny[k]
-            dg = -(nx * out_dx[i] + ny * out_dy[i]) - c_cni[k] * out_da[i]
-            if j >= 0:
-                dg += nx * out_dx[j] + ny * out_dy[j] + c_cnj[k] * out_da[j]
-            else:
-                w = -1 - j
-                dg += out_wall_ds[w] * (nx * wall_nx[w] + ny * wall_ny[w])
+            dg = _normal_change(k, c_i, c_j, c_nx, c_ny, c_cni, c_cnj, out_dx, out_dy, out_da,
+                                wall_dx, wall_dy)  # fmt: skip
             p_old = work_p[k]
             p = p_old - (dg - target + soft * c_wnn[k] * p_old) / ((1.0 + soft) * c_wnn[k])
             if p < 0.0:
                 p = 0.0
-            dp = p - p_old
-            if dp == 0.0:
-                if p > largest:
-                    largest = p
-                continue
-            work_p[k] = p
-            mi = inv_mass[i]
-            out_dx[i] -= mi * dp * nx
-            out_dy[i] -= mi * dp * ny
-            out_da[i] -= inv_inertia[i] * dp * c_cni[k]
-            if j >= 0:
-                mj = inv_mass[j]
-                out_dx[j] += mj * dp * nx
-                out_dy[j] += mj * dp * ny
-                out_da[j] += inv_inertia[j] * dp * c_cnj[k]
-            else:
-                w = -1 - j
-                out_wall_ds[w] += wall_inv_mass[w] * dp * (nx * wall_nx[w] + ny * wall_ny[w])
-            a = abs(dp)
-            if a > change:
-                change = a
             if p > largest:
                 largest = p
+            dp = p - p_old
+            if dp == 0.0:
+                continue
+            work_p[k] = p
+            _push(k, dp, c_i, c_j, c_nx, c_ny, c_cni, c_cnj, inv_mass, inv_inertia, wall_nx,
+                  wall_ny, wall_inv_mass, out_dx, out_dy, out_da, wall_dx, wall_dy)  # fmt: skip
+            if abs(dp) > change:
+                change = abs(dp)
         if change <= 1e-12 * largest:
             break
+    for w in range(n_w):  # along the wall normal
+        out_wall_ds[w] = wall_dx[w] * wall_nx[w] + wall_dy[w] * wall_ny[w]
     return n_pen
 
 
