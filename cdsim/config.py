@@ -92,6 +92,7 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
                                      / (confining_stress x box area)
                                    stress_error: > 0, relative gap of    0.01
                                      each wall stress to confining_stress
+                                     (the mean since the last check)
                                    checks: integer >= 1, consecutive     10
                                      checks the criteria must hold
                                    check_every: integer >= 1, steps      50

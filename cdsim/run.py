@@ -201,9 +201,11 @@ def engine_state(data: Data, stage: StageState) -> dict[str, np.ndarray]:
     st["wall_reaction"] = data.wall_reaction.reshape(-1).copy()
     st["clock"] = np.array([data.time, stage.start_time, stage.h0, stage.l0], np.float64)
     st["counters"] = np.array(
-        [data.step, stage.index, stage.steps, stage.ok_checks, int(stage.done), stage.phase],
+        [data.step, stage.index, stage.steps, stage.ok_checks, int(stage.done), stage.phase,
+         stage.load_steps],
         np.int64,
-    )
+    )  # fmt: skip
+    st["stage_loads"] = np.asarray(stage.load_sum, np.float64).copy()
     return st
 
 
@@ -219,9 +221,12 @@ def restore_state(data: Data, st: dict[str, np.ndarray]) -> StageState:
     c = st["counters"]
     data.step = int(c[0])
     data.list_valid = False
+    # states written before the check averaged the wall loads: none summed yet
+    loads = np.array(st["stage_loads"], np.float64) if "stage_loads" in st else np.zeros(4)
     return StageState(
         index=int(c[1]), steps=int(c[2]), start_time=float(st["clock"][1]), ok_checks=int(c[3]),
         h0=float(st["clock"][2]), l0=float(st["clock"][3]), done=bool(c[4]), phase=int(c[5]),
+        load_sum=loads, load_steps=int(c[6]) if c.size > 6 else 0,
     )  # fmt: skip
 
 

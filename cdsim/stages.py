@@ -70,6 +70,10 @@ class StageState:
     done: bool = False
     phase: int = 0  # isotropic: 0 homothetic (velocity), 1 stress control
     reason: str = ""
+    # isotropic phase 1: wall loads (N/m, as wall_loads) summed over the steps since the
+    # last equilibrium check, and how many steps that is (the check tests their mean)
+    load_sum: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    load_steps: int = 0
 
 
 @dataclass
@@ -296,10 +300,14 @@ def run_stage(
         if kind == "free":
             if stage_time >= duration - 0.5 * h:
                 state.done, state.reason = True, "duration reached"
-        elif kind == "isotropic":
-            if state.phase == 1 and state.steps % check_every == 0:
+        elif kind == "isotropic" and state.phase == 1:
+            state.load_sum += wall_loads(data, width, height)
+            state.load_steps += 1
+            if state.steps % check_every == 0:
                 ke = active_kinetic_energy(model, data) / (confining_stress * width * height)
-                loads = wall_loads(data, width, height)
+                loads = state.load_sum / state.load_steps  # the mean since the last check
+                state.load_sum[:] = 0.0
+                state.load_steps = 0
                 err = max(abs(s / confining_stress - 1.0) for s in loads)
                 if ke < kinetic_tol and err < stress_tol:
                     state.ok_checks += 1

@@ -1,6 +1,8 @@
 """Reliability of `cdsim run`: SIGKILL at random moments, SIGINT, write errors, determinism.
 
-All on one tiny generated sample (40 disks, isotropic compaction to equilibrium
+All on one tiny generated sample (40 disks, the position projection on, so that its
+pseudo-impulses and the compaction's wall-load sums, records falling between two
+equilibrium checks, must resume bit for bit too; isotropic compaction to equilibrium
 with short checks, a short biaxial compression, a record every 5 steps) run by
 the installed `cdsim` command in subprocesses. Its uninterrupted run is the
 reference; every other run (killed and resumed, interrupted and resumed,
@@ -47,7 +49,7 @@ sample:
   size_classes:
     - {diameter: 0.025, fraction: 0.6}
     - {diameter: 0.03, fraction: 0.4}
-solver: {dt: 1.0e-3, tolerance: 1.0e-4, max_iterations: 2000}
+solver: {dt: 1.0e-3, tolerance: 1.0e-4, max_iterations: 2000, gap_recovery_time: 0.05}
 stages:
   - name: compaction
     kind: isotropic
