@@ -69,6 +69,10 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
                                  the step, velocities and forces kept
                                  (cdsim.projection); velocity: the bias
                                  -g / (theta T) in the contact law
+      gap_recovery_slop          number >= 0, m: with position, a        0
+                                 penetration shallower than this is
+                                 left alone, a deeper one loses dt / T
+                                 of its excess (Box2D's linear slop)
       threads                    1 | 2: 2 cuts the bodies in two parts   1
                                  swept by two threads at once (another
                                  sweep order than 1, so other numbers;
@@ -145,6 +149,7 @@ DEFAULT_NORM = "quad"
 DEFAULT_RELAXATION = 1.0  # NLGS relaxation factor
 DEFAULT_GAP_RECOVERY_TIME = 0.0  # s; 0: a penetration is never pushed apart
 DEFAULT_GAP_RECOVERY = "position"  # positions projected apart (cdsim.projection), velocities kept
+DEFAULT_GAP_RECOVERY_SLOP = 0.0  # m: penetration the projection leaves alone
 DEFAULT_THREADS = 1  # threads of the NLGS sweep (1 or 2; 2 sweeps in two parts)
 DEFAULT_ISOTROPIC_MAX_DURATION = 20.0  # s
 DEFAULT_RELAXATION_TIME = 0.01  # s, isotropic phase 0: grain velocities toward the homothetic field
@@ -209,6 +214,7 @@ SOLVER_KEYS = (
     "relaxation",
     "gap_recovery_time",
     "gap_recovery",
+    "gap_recovery_slop",
     "threads",
 )
 STAGE_KEYS = {
@@ -305,6 +311,7 @@ class SolverSpec:
     relaxation: float = DEFAULT_RELAXATION  # NLGS relaxation omega in (0, 2)
     gap_recovery_time: float = DEFAULT_GAP_RECOVERY_TIME  # s; 0: off
     gap_recovery: str = DEFAULT_GAP_RECOVERY  # "position" | "velocity"
+    gap_recovery_slop: float = DEFAULT_GAP_RECOVERY_SLOP  # m; position only
     threads: int = DEFAULT_THREADS  # 1 | 2: one sweep order, or two parts on two threads
 
 
@@ -782,7 +789,7 @@ def _densest_lattice_fraction(shape: str, sides: int, classes: list[SizeClass]) 
 
 def _parse_solver(top: _Section) -> SolverSpec:
     s = _section_of(top, "solver", SOLVER_KEYS, required=True)
-    return SolverSpec(
+    spec = SolverSpec(
         dt=s.get("dt", _POSITIVE),
         tolerance=s.get("tolerance", _POSITIVE, DEFAULT_TOLERANCE),
         max_iterations=s.get("max_iterations", _COUNT, DEFAULT_MAX_ITERATIONS),
@@ -795,8 +802,15 @@ def _parse_solver(top: _Section) -> SolverSpec:
         ),  # fmt: skip
         gap_recovery_time=s.get("gap_recovery_time", _NON_NEGATIVE, DEFAULT_GAP_RECOVERY_TIME),
         gap_recovery=s.get("gap_recovery", _choice(GAP_RECOVERY_METHODS), DEFAULT_GAP_RECOVERY),
+        gap_recovery_slop=s.get("gap_recovery_slop", _NON_NEGATIVE, DEFAULT_GAP_RECOVERY_SLOP),
         threads=s.get("threads", _integer(1, 2), DEFAULT_THREADS),
     )
+    if spec.gap_recovery_slop > 0.0 and spec.gap_recovery != "position":
+        raise ConfigError(
+            s.at("gap_recovery_slop"),
+            f"applies to gap_recovery: position only, got gap_recovery: {spec.gap_recovery}",
+        )
+    return spec
 
 
 def _parse_isotropic_until(s: _Section) -> Until:
@@ -1037,6 +1051,7 @@ def load_config(path: str | os.PathLike[str]) -> Config:
 NEUTRAL_ADDITIONS = {
     ("solver", "gap_recovery_time"): 0.0,
     ("solver", "gap_recovery"): DEFAULT_GAP_RECOVERY,
+    ("solver", "gap_recovery_slop"): 0.0,
 }
 
 

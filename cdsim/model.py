@@ -70,6 +70,7 @@ class Model:
     relaxation: float = 1.0  # NLGS relaxation factor omega in (0, 2)
     gap_recovery_time: float = 0.0  # s: penetrations lose dt/T of themselves a step; 0: never
     gap_recovery: str = "position"  # "position": cdsim.projection; "velocity": bias in the law
+    gap_recovery_slop: float = 0.0  # m: penetration the projection leaves alone
     threads: int = 1  # NLGS: 1 one part (solver.nlgs_flat); 2 two parts on two threads
 
     @property
@@ -163,6 +164,7 @@ def make_model(
     threads: int = 1,
     gap_recovery_time: float = 0.0,
     gap_recovery: str = "position",
+    gap_recovery_slop: float = 0.0,
 ) -> Model:
     """Build a Model from per-body shape codes, side counts and circumscribed diameters.
 
@@ -226,6 +228,7 @@ def make_model(
         relaxation=float(relaxation),
         gap_recovery_time=float(gap_recovery_time),
         gap_recovery=_recovery_method(gap_recovery),
+        gap_recovery_slop=float(gap_recovery_slop),
         threads=int(threads),
     )
 

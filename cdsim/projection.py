@@ -47,6 +47,18 @@ pentagons sheared to eq = 0.2 with T = 0.05 s keep a deepest penetration of
 s = 1 (the run without projection: 0.0885).
 Since d = M^-1 H p with H p summing to zero over a grain pair, the centre of
 mass of an isolated group does not move; nothing enters the velocities.
+
+The slop (``solver.gap_recovery_slop``, Box2D's linear slop): the gaps above are
+counted from -slop, g <- g + slop, so a penetration shallower than the slop is an
+open point (left alone, and not pushed deeper than the slop) and a deeper one
+loses f of its excess. Why: held at exact contact, a network of rigid grains is
+pushed about by the projection at every loaded point every step. Pentagons' faces
+are then pinned flat against each other, both ends of a face carrying (400
+pentagons at eq 0.03: 117 edge-edge pairs with both points loaded against 45
+without the projection), a hyperstatic network on which NLGS needs more sweeps
+(BENCHMARKS.md, sixth session). With a slop above the solver's own step-to-step
+leftover only the drifting points are projected: the penetrations stay bounded
+by about the slop, and the rest of the packing runs Moreau's law untouched.
 """
 
 from __future__ import annotations
@@ -103,10 +115,11 @@ def _push(
 
 @njit(cache=True)
 def end_gaps(
-    n_c, c_i, c_j, c_nx, c_ny, c_cni, c_cnj, c_gap_m, theta_h,
+    n_c, c_i, c_j, c_nx, c_ny, c_cni, c_cnj, c_gap_m, theta_h, slop,
     vx, vy, om, wall_vx, wall_vy, out_gap,
 ):  # fmt: skip
-    """out_gap (n_c,) = g_m + theta h u_n+, the gap at the end of the step (m).
+    """out_gap (n_c,) = g_m + theta h u_n+ + slop: the gap at the end of the step (m),
+    counted from the slop (a penetration shallower than `slop` counts as open).
 
     u_n = n . (v_j - v_i) + c_nj om_j - c_ni om_i, with v_j the wall's velocity
     for a wall point (j = -1 - wall). Arrays in the solver's sweep order and
@@ -114,7 +127,7 @@ def end_gaps(
     """
     for k in range(n_c):
         un = _normal_change(k, c_i, c_j, c_nx, c_ny, c_cni, c_cnj, vx, vy, om, wall_vx, wall_vy)
-        out_gap[k] = c_gap_m[k] + theta_h * un
+        out_gap[k] = c_gap_m[k] + theta_h * un + slop
 
 
 @njit(cache=True)
@@ -205,9 +218,10 @@ def projected_displacements(
     wall_inv_mass: np.ndarray,
     sweeps: int = PROJECTION_SWEEPS,
     softness: float = PROJECTION_SOFTNESS,
+    slop: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(dx, dy, da) per body, ds per wall and the pseudo-impulses p per point (kg m) of
-    :func:`project`, in fresh arrays.
+    :func:`project` on the gaps counted from the slop (c_gap + slop), in fresh arrays.
 
     Contact arrays (n_c,), body arrays (n_bodies,), wall arrays (n_walls,).
     """
@@ -220,7 +234,7 @@ def projected_displacements(
     dx, dy, da = np.zeros(nb), np.zeros(nb), np.zeros(nb)
     ds = np.zeros(wall_nx.size)
     p = np.zeros(n_c)
-    project(n_c, c_i, c_j, c_nx, c_ny, c_cni, c_cnj, c_wnn, c_gap, float(fraction),
+    project(n_c, c_i, c_j, c_nx, c_ny, c_cni, c_cnj, c_wnn, c_gap + float(slop), float(fraction),
             float(softness), int(sweeps),
             inv_mass, inv_inertia, wall_nx, wall_ny, wall_inv_mass, dx, dy, da, ds,
             p)  # fmt: skip

@@ -83,7 +83,7 @@ def build_scene(config: Config) -> Scene:
         norm=solver.norm, alert=solver.alert, skin=solver.verlet_skin,
         relaxation=solver.relaxation, threads=solver.threads,
         gap_recovery_time=solver.gap_recovery_time,
-        gap_recovery=solver.gap_recovery,
+        gap_recovery=solver.gap_recovery, gap_recovery_slop=solver.gap_recovery_slop,
     )  # fmt: skip
     if config.sample is not None:
         sp = config.sample

@@ -310,7 +310,8 @@ def _ensure_projection(model: Model, work: _Work, nc: int) -> None:
 
 
 def project_positions(model: Model, data: Data) -> int:
-    """Push the step's penetrations out by dt/T of themselves, velocities untouched.
+    """Push the step's penetrations beyond the slop out by dt/T of their excess,
+    velocities untouched.
 
     :mod:`cdsim.projection` on the prepared points (their frames, arms and
     W_nn) with the end-of-step gaps g_m + theta h u_n+; bodies and force-driven
@@ -330,8 +331,8 @@ def project_positions(model: Model, data: Data) -> int:
     gap = work.proj_gap
     projection.end_gaps(
         nc, ci, cj, work.nx, work.ny, work.cni, work.cnj, data.contacts.gap[work.order[:nc]],
-        model.theta * model.dt, data.body_vx, data.body_vy, data.body_omega,
-        data.wall_vx, data.wall_vy, gap,
+        model.theta * model.dt, model.gap_recovery_slop, data.body_vx, data.body_vy,
+        data.body_omega, data.wall_vx, data.wall_vy, gap,
     )  # fmt: skip
     n_pen = projection.project(
         nc, ci, cj, work.nx, work.ny, work.cni, work.cnj, work.wnn, gap,

@@ -5,6 +5,8 @@
 # gap_recovery_time 0.05 s: each step the penetrations left by the solve lose dt/T of
 # themselves by moving the grains (cdsim.projection; velocities and forces untouched).
 # Without it the deepest penetration drifts to 0.12 <R> (S2), 0.54 <R> (S1) (BENCHMARKS.md).
+# gap_recovery_slop 1e-4 m (0.6 % of <R>): only the penetration beyond it is projected, so
+# the packing runs Moreau's law wherever the solve holds its penetrations below it.
 name: S1-pentagons
 seed: 1
 density: 2600.0
@@ -19,7 +21,7 @@ sample:
     - {diameter: 0.05, fraction: 0.16}
   aspect_ratio: 2.0
   wall_mass: auto
-solver: {dt: 1.0e-3, tolerance: 1.666e-4, max_iterations: 2000, theta: 0.5, gap_recovery_time: 0.05}
+solver: {dt: 1.0e-3, tolerance: 1.666e-4, max_iterations: 2000, theta: 0.5, gap_recovery_time: 0.05, gap_recovery_slop: 1.0e-4}
 stages:
   - name: compaction
     kind: isotropic

@@ -11,6 +11,8 @@ for `--compaction` seconds of simulated time, then biaxial compression (top wall
     python scripts/bench_engine.py --n 10000 --compaction 0.2 --biaxial 50
     python scripts/bench_engine.py --threads 1,2         # one thread against two
     python scripts/bench_engine.py --gap-recovery-times 0,0.05  # the projection's cost
+    python scripts/bench_engine.py --shape polygon --gap-recovery-times 0,0.05 \
+        --gap-recovery-slops 0,5e-5                          # the slop (m)
 
 With `--threads 1,2` (the default is 1, the config's default) or several
 `--gap-recovery-times` each phase is run from the same state once per setting
@@ -75,17 +77,19 @@ def build(shape: str, n: int, dt: float, tol: float, seed: int, relaxation: floa
     return model, data, wall_mass
 
 
-def phase(model, data, steps: int, sigma0: float, variants=((1, 0.0),), chunk: int = 10):
-    """Run `steps` steps once per variant (solver.threads, solver.gap_recovery_time),
-    interleaved by chunks; one result dict each.
+def phase(model, data, steps: int, sigma0: float, variants=((1, 0.0, 0.0),), chunk: int = 10):
+    """Run `steps` steps once per variant (solver.threads, solver.gap_recovery_time,
+    solver.gap_recovery_slop), interleaved by chunks; one result dict each.
 
     Returns ({variant: result}, the first run's final data).
     """
     runs = {
-        (t, rec_t): (
-            dataclasses.replace(model, threads=t, gap_recovery_time=rec_t), copy.deepcopy(data)
+        (t, rec_t, slop): (
+            dataclasses.replace(model, threads=t, gap_recovery_time=rec_t,
+                                gap_recovery_slop=slop),
+            copy.deepcopy(data),
         )
-        for t, rec_t in variants
+        for t, rec_t, slop in variants
     }  # fmt: skip
     threads = tuple(runs)
     rec = {t: ([], [], []) for t in threads}
@@ -132,11 +136,15 @@ def main() -> None:
     ap.add_argument("--gap-recovery-times", default="0",
                     help="comma-separated solver.gap_recovery_time, s (0: off; position "
                          "projection otherwise)")  # fmt: skip
+    ap.add_argument("--gap-recovery-slops", default="0",
+                    help="comma-separated solver.gap_recovery_slop, m")  # fmt: skip
     ap.add_argument("--chunk", type=int, default=10, help="steps per interleaved chunk")
     ap.add_argument("--out", default="bench-results/engine.csv")
     a = ap.parse_args()
     threads = tuple(
-        (int(t), float(r)) for t in a.threads.split(",") for r in a.gap_recovery_times.split(",")
+        (int(t), float(r), float(s)) for t in a.threads.split(",")
+        for r in a.gap_recovery_times.split(",") for s in a.gap_recovery_slops.split(",")
+        if float(r) > 0 or float(s) == 0  # a slop without the projection is the same run
     )  # fmt: skip
     model, data, wall_mass = build(a.shape, a.n, a.dt, a.tol, a.seed, a.relaxation)
     # compile outside the timings
@@ -155,14 +163,14 @@ def main() -> None:
     header = ["shape", "n", "dt", "tol", "relaxation", "phase", "steps", "ms_per_step_mean",
               "ms_per_step_median", "iterations_mean", "contacts_mean", "updates_per_s",
               "ns_per_update", "lmgc90_ms", "speedup", "host", "threads",
-              "gap_recovery_time"]  # fmt: skip
+              "gap_recovery_time", "gap_recovery_slop"]  # fmt: skip
     if os.path.exists(a.out):
         with open(a.out, newline="") as f:
             if next(csv.reader(f), None) != header:  # an older layout: keep it aside
                 os.replace(a.out, a.out + ".old")
     new = not os.path.exists(a.out)
     base = {ph: r["ms_per_step_mean"] for ph, _, t, r in rows if t == threads[0]}
-    t0, r0 = threads[0]
+    t0, r0, s0 = threads[0]
     with open(a.out, "a", newline="") as f:
         w = csv.writer(f)
         if new:
@@ -173,17 +181,17 @@ def main() -> None:
             vs = base[ph] / r["ms_per_step_mean"]
             print(
                 f"{a.shape:7s} n={a.n:6d} w={a.relaxation:.2f} {ph:9s} steps={steps:5d} "
-                f"t={t[0]} T={t[1]:g} "
+                f"t={t[0]} T={t[1]:g} slop={t[2]:g} "
                 f"{r['ms_per_step_mean']:8.2f} ms/step (median {r['ms_per_step_median']:.2f}) "
                 f"it={r['iterations_mean']:7.1f} contacts={r['contacts_mean']:8.1f} "
                 f"{r['updates_per_s']:.3e} updates/s ({r['ns_per_update']:.1f} ns)"
                 + (f"  LMGC90 {ref[0]:.0f} ms, {ref[1]} it -> x{speed:.2f}" if ref else "")
-                + (f"  ({vs:.2f}x t={t0} T={r0:g})" if t != threads[0] else "")
+                + (f"  ({vs:.2f}x t={t0} T={r0:g} slop={s0:g})" if t != threads[0] else "")
             )
             w.writerow([a.shape, a.n, a.dt, a.tol, a.relaxation, ph, steps, r["ms_per_step_mean"],
                         r["ms_per_step_median"], r["iterations_mean"], r["contacts_mean"],
                         r["updates_per_s"], r["ns_per_update"], ref[0] if ref else "",
-                        speed, platform.node(), t[0], t[1]])  # fmt: skip
+                        speed, platform.node(), t[0], t[1], t[2]])  # fmt: skip
 
 
 if __name__ == "__main__":

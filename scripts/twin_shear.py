@@ -71,8 +71,9 @@ def rerun(a: argparse.Namespace) -> Path:
     base = scene.model
     if a.gap_recovery_time is not None:
         base = dataclasses.replace(
-            base, gap_recovery_time=a.gap_recovery_time, gap_recovery=a.gap_recovery
-        )
+            base, gap_recovery_time=a.gap_recovery_time, gap_recovery=a.gap_recovery,
+            gap_recovery_slop=a.gap_recovery_slop,
+        )  # fmt: skip
     if a.dt or a.tolerance:
         base = dataclasses.replace(
             base, dt=a.dt or base.dt, tolerance=a.tolerance or base.tolerance
@@ -107,6 +108,7 @@ def rerun(a: argparse.Namespace) -> Path:
         + (f"_tol{a.tolerance:g}" if a.tolerance else "")
         + (f"_rec{a.gap_recovery_time:g}" if a.gap_recovery_time is not None else "")
         + ("v" if a.gap_recovery_time is not None and a.gap_recovery == "velocity" else "")
+        + (f"_slop{a.gap_recovery_slop:g}" if a.gap_recovery_slop else "")
         + (f"_to{a.until_eq:g}" if a.until_eq else "")
     )
     path = a.out / f"twin_{cfg.name}_{tag}.csv"
@@ -117,6 +119,7 @@ def rerun(a: argparse.Namespace) -> Path:
     meta = {
         "eps": a.eps, "seed": a.seed, "dt": base.dt, "tolerance": base.tolerance,
         "gap_recovery_time": base.gap_recovery_time, "gap_recovery": base.gap_recovery,
+        "gap_recovery_slop": base.gap_recovery_slop,
         "wall_s": wall,
         "deep_points_end": int((data.contacts.gap[: data.contacts.count] < -1e-4).sum()),
         "mean_radius": float(np.mean(scene.model.body_radius)), "name": cfg.name,
@@ -152,7 +155,8 @@ def compare(config: str, run_path: str, path: Path) -> None:
     print(
         f"{meta['name']}: rerun (eps {meta['eps']:g} d, seed {meta['seed']}, dt "
         f"{meta['dt']:g}, tolerance {meta['tolerance']:g}, gap recovery "
-        f"{meta['gap_recovery_time']:g} s) against the run, {len(grid)} points "
+        f"{meta['gap_recovery_time']:g} s, slop {meta.get('gap_recovery_slop', 0.0):g} m) "
+        f"against the run, {len(grid)} points "
         f"in eq [{grid.min():.3f}, {top:.3f}]: q/p(walls) RMS {rms:.4f}, residual-state "
         f"(eq >= {top * (1 - RESIDUAL_FRACTION):.3f}) error {res_err:.4f}, mean "
         f"{mine[late].mean():.4f} (run) {twin[late].mean():.4f} (rerun); largest penetration at "
@@ -173,6 +177,8 @@ def main() -> None:
     ap.add_argument("--gap-recovery-time", type=float, help="solver.gap_recovery_time, s")
     ap.add_argument("--gap-recovery", default="position", choices=("position", "velocity"),
                     help="solver.gap_recovery (with --gap-recovery-time)")  # fmt: skip
+    ap.add_argument("--gap-recovery-slop", type=float, default=0.0,
+                    help="solver.gap_recovery_slop, m (with --gap-recovery-time)")  # fmt: skip
     ap.add_argument("--out", type=Path, default=Path("bench-results"))
     ap.add_argument("--compare", type=Path, help="only compare this saved rerun curve")
     ap.add_argument("--until-eq", type=float, help="stop the rerun at this eq (default: config)")

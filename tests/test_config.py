@@ -279,6 +279,7 @@ def test_frozen_tuples_and_hash(tmp_path: Path) -> None:
     canon = dataclasses.asdict(config)
     del canon["text"], canon["source"]
     del canon["solver"]["gap_recovery_time"], canon["solver"]["gap_recovery"]
+    del canon["solver"]["gap_recovery_slop"]
     blob = json.dumps(canon, sort_keys=True, separators=(",", ":"), allow_nan=False)
     assert hashlib.sha256(blob.encode()).hexdigest() == digest
     sample = parse_config(BASES["sample"])
@@ -286,6 +287,22 @@ def test_frozen_tuples_and_hash(tmp_path: Path) -> None:
     off = parse_config(_mutated("sample", "stages[0].relaxation_time", 0))
     assert off.stages[0].relaxation_time == 0.0
     assert config_hash(two) != digest
+    slop = parse_config(_mutated("bodies", "solver.gap_recovery_slop", 1e-4))
+    assert config.solver.gap_recovery_slop == 0.0 and slop.solver.gap_recovery_slop == 1e-4
+    assert config_hash(slop) != digest
+
+
+def test_a_slop_needs_the_position_projection() -> None:
+    """solver.gap_recovery_slop acts on the projection only: with the velocity bias it is
+    refused, naming the key and the method."""
+    data = _mutated("sample", "solver.gap_recovery_slop", 1e-4)
+    data["solver"]["gap_recovery"] = "velocity"
+    with pytest.raises(ConfigError) as err:
+        parse_config(data)
+    assert "solver.gap_recovery_slop" in str(err.value)
+    assert "position only" in str(err.value) and "velocity" in str(err.value)
+    data["solver"]["gap_recovery"] = "position"
+    assert parse_config(data).solver.gap_recovery_slop == 1e-4
 
 
 def test_float_without_dot_and_yaml_quirks(tmp_path: Path) -> None:
@@ -476,6 +493,8 @@ BAD = [
      ["must be a number >= 0", "got -0.1"]),
     ("sample", "solver.gap_recovery", "impulse", "solver.gap_recovery",
      ["position", "velocity", "'impulse'"]),
+    ("sample", "solver.gap_recovery_slop", -1e-4, "solver.gap_recovery_slop",
+     ["must be a number >= 0", "got -0.0001"]),
     ("sample", "stages[0].relaxation_time", -1, "stages[0].relaxation_time",
      ["must be a number >= 0", "got -1"]),
     ("sample", "stages[0].relaxation_time", "fast", "stages[0].relaxation_time",

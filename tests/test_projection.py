@@ -15,12 +15,13 @@ D = 0.025  # m
 R = D / 2
 
 
-def _floor_disks(y, gravity, recovery_time, d=D):
+def _floor_disks(y, gravity, recovery_time, d=D, slop=0.0):
     n = len(y)
     model = make_model(
         shape=np.zeros(n), sides=np.zeros(n), diameter=np.full(n, d), density=2600.0,
         wall_name=("floor",), wall_normal=[[0.0, 1.0]], gravity=(0.0, gravity), dt=1e-3,
         mu_grain=0.4, mu_wall=0.4, tolerance=1e-10, gap_recovery_time=recovery_time,
+        gap_recovery_slop=slop,
     )  # fmt: skip
     return model, make_data(model, x=np.zeros(n), y=np.asarray(y), wall_point=[[0.0, 0.0]])
 
@@ -42,6 +43,53 @@ def test_a_sunk_disk_rises_by_the_fraction_each_step_with_its_velocity_untouched
         fn, _ = contact_forces(model, data)
         assert fn[: data.contacts.count].sum() == pytest.approx(model.body_mass[0] * 9.81, rel=1e-6)
     assert 0.0 < R - data.body_y[0] < 0.051 * g0  # (1 - f)^(3T/dt) < e^-3 = 0.0498; never above
+
+
+def test_the_slop_is_left_and_only_the_excess_recovered():
+    """With slop s, a disk 10 % of R deep loses dt/T of its depth beyond s each step, the
+    depth tends to s and never goes below it (no push once within the slop), the velocity
+    stays zero and the contact carries the weight; a disk within the slop is not moved."""
+    g0, slop, t_rec = 0.1 * R, 0.02 * R, 0.02
+    model, data = _floor_disks([R - g0], -9.81, t_rec, slop=slop)
+    f = model.dt / t_rec
+    excess = g0 - slop
+    for _ in range(200):
+        step(model, data)
+        excess *= 1.0 - f
+        assert R - data.body_y[0] == pytest.approx(slop + excess, rel=1e-6, abs=1e-15)
+        assert abs(data.body_vy[0]) < 1e-9
+        fn, _ = contact_forces(model, data)
+        assert fn[: data.contacts.count].sum() == pytest.approx(model.body_mass[0] * 9.81, rel=1e-6)
+    assert slop < R - data.body_y[0] < slop + 1e-4 * g0
+    model, data = _floor_disks([R - 0.5 * slop], -9.81, t_rec, slop=slop)
+    for _ in range(50):
+        step(model, data)
+        assert data.body_y[0] == pytest.approx(R - 0.5 * slop, rel=1e-12)
+        assert not data.contact_rp.any()
+
+
+def test_a_slop_keeps_a_shallow_point_from_being_pushed_past_it():
+    """Projected displacements with the slop: a point within the slop counts as open, so
+    another point's push may deepen it to the slop and no further (the hard constraint
+    moved to -slop), and the point beyond the slop loses the fraction of its excess."""
+    model, data = _floor_disks([0.0], 0.0, 0.05)  # geometry only
+    # a disk between a deep point (below, on the floor) and a shallow one (above, a wall
+    # of infinite mass): with the slop the shallow one may take up to s more
+    nx = np.array([0.0, 0.0])
+    ny = np.array([-1.0, 1.0])  # from the disk to the floor (down), to the lid (up)
+    ci, cj = np.array([0, 0], np.int32), np.array([-1, -2], np.int32)
+    zeros = np.zeros(2)
+    wnn = np.full(2, model.body_inv_mass[0])
+    slop, deep, shallow = 1e-4, -1e-3, -0.4e-4
+    dx, dy, da, ds, p = projected_displacements(
+        ci, cj, nx, ny, zeros, zeros, wnn, np.array([deep, shallow]), 0.5,
+        model.body_inv_mass, model.body_inv_inertia, np.array([0.0, 0.0]),
+        np.array([1.0, -1.0]), np.zeros(2), softness=0.0, slop=slop,
+    )  # fmt: skip
+    # wanted: 0.5 x (1e-3 - 1e-4) = 4.5e-4 up; allowed: the lid's point to -slop, 0.6e-4
+    assert dy[0] == pytest.approx(0.6e-4, rel=1e-9)
+    assert shallow - dy[0] == pytest.approx(-slop, rel=1e-9)
+    assert p[0] > 0.0 and p[1] > 0.0
 
 
 def test_without_recovery_the_disk_stays_sunk():

@@ -3,7 +3,7 @@
 # sigma0 = 1e4 Pa (N/m, unit thickness), density 2600 kg/m^3: with rigid grains only the
 # inertia number matters, I = (de/dt) <d> sqrt(rho/p) ~ 4e-5 here (quasi-static).
 # gap_recovery_time 0.05 s: the penetrations left by each solve are projected out, as in
-# the study's configs (cdsim.projection).
+# the study's configs (cdsim.projection), beyond a slop of 1e-4 m.
 name: S1-pentagons-small
 seed: 1
 density: 2600.0
@@ -18,7 +18,7 @@ sample:
     - {diameter: 0.05, fraction: 0.16}
   aspect_ratio: 2.0
   wall_mass: auto
-solver: {dt: 1.0e-3, tolerance: 1.666e-4, max_iterations: 2000, theta: 0.5, gap_recovery_time: 0.05}
+solver: {dt: 1.0e-3, tolerance: 1.666e-4, max_iterations: 2000, theta: 0.5, gap_recovery_time: 0.05, gap_recovery_slop: 1.0e-4}
 stages:
   - name: compaction
     kind: isotropic
