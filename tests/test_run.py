@@ -8,7 +8,7 @@ import pytest
 from cdsim import read_run
 from cdsim.analysis import curves
 from cdsim.config import parse_text
-from cdsim.run import run_config
+from cdsim.run import build_scene, run_config
 
 SIGMA0 = 1.0e4
 VELOCITY = 0.01
@@ -61,6 +61,21 @@ def tiny_run(request, tmp_path_factory):
     run = read_run(out)
     yield shape, run
     run.close()
+
+
+def test_the_solver_keys_reach_the_model():
+    """The solver section's keys arrive in the engine's Model unchanged."""
+    text = CONFIG.format(shape="disk", sides="", count=20).replace(
+        "max_iterations: 5000}",
+        "max_iterations: 5000, theta: 0.6, relaxation: 1.2, gap_recovery_time: 0.05, "
+        "gap_recovery_slop: 1.0e-4, threads: 2}",
+    )
+    model = build_scene(parse_text(text, source="keys.yaml")).model
+    assert (model.dt, model.theta, model.tolerance, model.max_iterations) == (1e-3, 0.6, 1e-5, 5000)
+    assert (model.relaxation, model.threads) == (1.2, 2)
+    assert (model.gap_recovery_time, model.gap_recovery, model.gap_recovery_slop) == (
+        0.05, "position", 1e-4,
+    )  # fmt: skip
 
 
 def test_run_file_has_the_contract_columns(tiny_run):
