@@ -302,7 +302,9 @@ def projection_trade(model: Model, s0: _State) -> float:
     one point moves others by a share of it: measured up to 1.7 f p_max in the closed
     overlapped box of 324 disks and 2.1 f p_max in its 25-disk version (T = 0.05 s,
     PROJECTION_SOFTNESS 0.01), where the hard problem under the warm start threw grains
-    1.9 R deep. An estimate from those figures, not a derived bound.
+    1.9 R deep. An estimate from those figures, not a derived bound. With a slop s
+    (solver.gap_recovery_slop) a point within it counts as open from -s, so a push may
+    deepen it to s: the term grows by s, exactly (the slop's definition).
     """
     t = model.gap_recovery_time
     if t <= 0.0 or model.gap_recovery != "position":
@@ -314,7 +316,7 @@ def projection_trade(model: Model, s0: _State) -> float:
     if model.n_walls:
         pw = wall_penetrations(model, s0.x, s0.y, s0.a, s0.wpx, s0.wpy)
         deepest = max(deepest, float(pw.max()))
-    return TRADE * (model.dt / t) * deepest
+    return TRADE * (model.dt / t) * deepest + model.gap_recovery_slop
 
 
 def penetration_check(model: Model, s0: _State, data: Data, round_off: float) -> StepCheck:
@@ -636,7 +638,7 @@ def tall_column(n: int = 100, steps: int = 600, d: float = 0.02) -> Scene:
 
 
 def pentagon_jam(n: int = 100, steps: int = 600, sigma: float = 1e4, seed: int = 0,
-                 recovery: float = 0.0) -> Scene:  # fmt: skip
+                 recovery: float = 0.0, slop: float = 0.0) -> Scene:  # fmt: skip
     """Pentagons (d 2-3 cm) in a box compressed by a force-driven top wall to a jammed state.
 
     No gravity. Loose random placement (circumscribed circles apart); the top wall carries
@@ -654,7 +656,8 @@ def pentagon_jam(n: int = 100, steps: int = 600, sigma: float = 1e4, seed: int =
                        wall_name=BOX_NAMES, wall_normal=BOX_NORMALS,
                        wall_mode=[WALL_FIXED, WALL_FORCE, WALL_FIXED, WALL_FIXED],
                        wall_mass=[0.0, wall_mass, 0.0, 0.0], mu_grain=0.4, mu_wall=0.0,
-                       dt=1e-3, gap_recovery_time=recovery)  # fmt: skip
+                       dt=1e-3, gap_recovery_time=recovery,
+                       gap_recovery_slop=slop)  # fmt: skip
     data = make_data(model, x=x, y=y, angle=ang, wall_point=box_points(width, height),
                      wall_force=[0.0, sigma * width, 0.0, 0.0])  # fmt: skip
     return Scene("pentagons jammed by a force wall", model, data, steps, closed=False,
@@ -663,7 +666,7 @@ def pentagon_jam(n: int = 100, steps: int = 600, sigma: float = 1e4, seed: int =
 
 def initial_overlaps(rows: int = 14, cols: int = 14, steps: int = 400, overlap: float = 0.1,
                      speed: float = 0.05, seed: int = 0,
-                     recovery: float = 0.0) -> Scene:  # fmt: skip
+                     recovery: float = 0.0, slop: float = 0.0) -> Scene:  # fmt: skip
     """Equal disks on a triangular lattice, each neighbour pair and wall overlapping by 10% R.
 
     Pitch 2R - overlap R, walls overlap the outer disks by overlap R; small random velocities,
@@ -679,14 +682,15 @@ def initial_overlaps(rows: int = 14, cols: int = 14, steps: int = 400, overlap: 
     width = float(x.max()) + R - overlap * R
     height = float(y.max()) + R - overlap * R
     model = _disks(np.full(n, 2 * R), wall_name=BOX_NAMES, wall_normal=BOX_NORMALS, mu_grain=0.4,
-                   mu_wall=0.4, dt=1e-3, gap_recovery_time=recovery)  # fmt: skip
+                   mu_wall=0.4, dt=1e-3, gap_recovery_time=recovery,
+                   gap_recovery_slop=slop)  # fmt: skip
     vx, vy, om = _random_velocities(n, seed, speed, np.full(n, R))
     data = make_data(model, x=x, y=y, vx=vx, vy=vy, omega=om, wall_point=box_points(width, height))
     return Scene(f"initial overlaps {overlap:.0%} R", model, data, steps, closed=True)
 
 
 def steady_piston(n: int = 200, steps: int = 3000, force: float = 100.0, seed: int = 1,
-                  recovery: float = 0.0) -> Scene:  # fmt: skip
+                  recovery: float = 0.0, slop: float = 0.0) -> Scene:  # fmt: skip
     """Disks (d 2-2.8 cm) in a box under a force-driven top piston (10 kg) for many steps."""
     rng = np.random.default_rng(seed)
     side = int(math.ceil(math.sqrt(n)))
@@ -699,7 +703,7 @@ def steady_piston(n: int = 200, steps: int = 3000, force: float = 100.0, seed: i
     model = _disks(diam, wall_name=BOX_NAMES, wall_normal=BOX_NORMALS,
                    wall_mode=[WALL_FIXED, WALL_FORCE, WALL_FIXED, WALL_FIXED],
                    wall_mass=[0.0, 10.0, 0.0, 0.0], mu_grain=0.4, mu_wall=0.0, dt=1e-3,
-                   gap_recovery_time=recovery)  # fmt: skip
+                   gap_recovery_time=recovery, gap_recovery_slop=slop)  # fmt: skip
     pts = box_points(L, L + 0.01)
     data = make_data(model, x=x, y=y, wall_point=pts, wall_force=[0.0, force, 0.0, 0.0])
     return Scene(f"steady piston {steps} steps", model, data, steps, closed=False,
@@ -761,4 +765,14 @@ CASES = (
          dict(n=16, steps=200, recovery=0.05), 120.0),
     Case("steady piston, projected", steady_piston, dict(n=200, steps=3000, recovery=0.05),
          dict(n=30, steps=300, recovery=0.05), 120.0),
+    # with the study's slop, 1e-4 m (solver.gap_recovery_slop)
+    Case("initial overlaps, projected beyond a slop", initial_overlaps,
+         dict(rows=18, cols=18, steps=500, recovery=0.05, slop=1e-4),
+         dict(rows=5, cols=5, steps=200, recovery=0.05, slop=1e-4), 60.0),
+    Case("pentagons jammed, projected beyond a slop", pentagon_jam,
+         dict(n=150, steps=800, recovery=0.05, slop=1e-4),
+         dict(n=16, steps=200, recovery=0.05, slop=1e-4), 120.0),
+    Case("steady piston, projected beyond a slop", steady_piston,
+         dict(n=200, steps=3000, recovery=0.05, slop=1e-4),
+         dict(n=30, steps=300, recovery=0.05, slop=1e-4), 120.0),
 )  # fmt: skip
