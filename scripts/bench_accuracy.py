@@ -28,7 +28,9 @@ three one-factor sweeps around the default ``base`` (dt 1e-3, tolerance 1.666e-4
 cap 10000): dt in {2e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2} s (the top wall moves
 1e-2 x dt m per step: at most 1e-4 m = 0.3 % of <d>), tolerance in {1e-6, 1e-5,
 1.666e-4, 1e-3}, cap in {50, 200, 1000, 10000}, the NLGS relaxation omega in
-{1.3, 1.45} (fewer sweeps a step; same fixed point), and ``TWINS`` twins: ``base`` from
+{1.3, 1.45} (fewer sweeps a step; same fixed point), the study's law (position
+projection, ``PROJECTION``: T 0.05 s beyond a slop of 1e-4 m) at dt in {1e-3, 2e-3,
+5e-3} (``proj,dt=...``), and ``TWINS`` twins: ``base`` from
 the start with every grain moved by ``TWIN_EPS`` x its diameter (random, seeded),
 compared with ``twin0`` (``base`` itself, run in the same invocation), which measure
 how far two runs drift apart by chaos alone. The reference is at the
@@ -112,17 +114,20 @@ ERROR_RMS = ("qp_rms", "phi_rms", "a_rms", "an_rms", "at_rms")
 FLOOR_FACTOR = 1.5  # "indistinguishable": errors within this factor of the noise floor
 TWINS = 4  # base runs from the start with positions perturbed by TWIN_EPS x d (chaos floor)
 TWIN_EPS = 1e-8
+PROJECTION = (0.05, 1e-4)  # s, m: the study's configs' gap_recovery_time and _slop
 
 
 @dataclass(frozen=True)
 class Variant:
     name: str
-    group: str  # ref | check | base | dt | tolerance | cap | twin
+    group: str  # ref | check | base | dt | tolerance | cap | relaxation | projection | twin
     dt: float
     tolerance: float
     max_iterations: int
     perturb: int = 0  # twin: seed of the start perturbation (0: none)
     relaxation: float = 1.0  # NLGS relaxation omega (solver.relaxation)
+    gap_recovery_time: float = 0.0  # s, solver.gap_recovery_time (position projection)
+    gap_recovery_slop: float = 0.0  # m, solver.gap_recovery_slop
 
 
 def _variants() -> list[Variant]:
@@ -137,6 +142,16 @@ def _variants() -> list[Variant]:
         out.append(Variant(f"cap={cap}", "cap", **{**BASE, "max_iterations": cap}))
     for omega in (1.3, 1.45):
         out.append(Variant(f"relax={omega:g}", "relaxation", **BASE, relaxation=omega))
+    for dt in (1e-3, 2e-3, 5e-3):  # the study's law: projection T 0.05 s beyond 1e-4 m
+        out.append(
+            Variant(
+                f"proj,dt={dt:g}",
+                "projection",
+                **{**BASE, "dt": dt},
+                gap_recovery_time=PROJECTION[0],
+                gap_recovery_slop=PROJECTION[1],
+            )
+        )
     for k in range(TWINS + 1):  # twin0: base itself, run with its twins
         out.append(Variant(f"twin{k}", "twin", **BASE, perturb=k))
     return out
@@ -249,7 +264,9 @@ def run_variant(config: Config, start: Start, v: Variant, cap_s: float, cpu_cap_
     data.contact_rt = data.contact_rt * scale
     model = dataclasses.replace(scene.model, dt=v.dt, tolerance=v.tolerance,
                                 max_iterations=v.max_iterations,
-                                relaxation=v.relaxation)  # fmt: skip
+                                relaxation=v.relaxation,
+                                gap_recovery_time=v.gap_recovery_time,
+                                gap_recovery_slop=v.gap_recovery_slop)  # fmt: skip
     smodel = stage_model(model, "biaxial", scene.wall_mass)
     state = StageState(index=1)
     start_stage(smodel, data, "biaxial", state, spec.velocity)
@@ -399,7 +416,7 @@ def plot_pareto(df: pd.DataFrame, shape: str, path: Path, floor: float) -> None:
 
 
 COLUMNS = ["shape", "variant", "group", "dt", "tolerance", "max_iterations", "relaxation",
-           "status", "n_grains",
+           "gap_recovery_time", "gap_recovery_slop", "status", "n_grains",
            "eq_end", "eq_reached", "steps", "wall_s", "cpu_s", "ms_per_step", "iterations_mean",
            "residual_mean", "capped_share", "qp_rms", "qp_res_err", "qp_res", "phi_rms",
            "a_rms", "an_rms", "at_rms", "against", "stress_gap", "penetration", "compaction",
@@ -469,7 +486,8 @@ def bench_shape(shape: str, args: argparse.Namespace) -> pd.DataFrame:
         cv = r.pop("curves")
         row = {"shape": shape, "variant": v.name, "group": v.group, "dt": v.dt,
                "tolerance": v.tolerance, "max_iterations": v.max_iterations,
-               "relaxation": v.relaxation, "n_grains": n,
+               "relaxation": v.relaxation, "gap_recovery_time": v.gap_recovery_time,
+               "gap_recovery_slop": v.gap_recovery_slop, "n_grains": n,
                "eq_end": eq_end, **r, "compaction": ci["reason"],
                "start_penetration": ci["penetration"], "engine": args.engine}  # fmt: skip
         grids.pop(v.name, None)
@@ -538,7 +556,11 @@ def summarize(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def _setting(r: pd.Series) -> str:
-    return f"dt {r['dt']:g} s, tolerance {r['tolerance']:g}, max_iterations {r['max_iterations']}"
+    text = f"dt {r['dt']:g} s, tolerance {r['tolerance']:g}, max_iterations {r['max_iterations']}"
+    t = r.get("gap_recovery_time", 0.0)
+    if t == t and t > 0:  # not NaN (rows of older CSVs) and on
+        text += f", gap_recovery_time {t:g} s, gap_recovery_slop {r['gap_recovery_slop']:g} m"
+    return text
 
 
 def report(df: pd.DataFrame) -> None:
