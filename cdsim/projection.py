@@ -54,11 +54,12 @@ open point (left alone, and not pushed deeper than the slop) and a deeper one
 loses f of its excess. Why: held at exact contact, a network of rigid grains is
 pushed about by the projection at every loaded point every step. Pentagons' faces
 are then pinned flat against each other, both ends of a face carrying (400
-pentagons at eq 0.03: 117 edge-edge pairs with both points loaded against 45
-without the projection), a hyperstatic network on which NLGS needs more sweeps
+pentagons sheared to eq 0.05: 131 edge-edge pairs with both points loaded against
+40 without the projection), a hyperstatic network on which NLGS needs more sweeps
 (BENCHMARKS.md, sixth session). With a slop above the solver's own step-to-step
 leftover only the drifting points are projected: the penetrations stay bounded
-by about the slop, and the rest of the packing runs Moreau's law untouched.
+by about the slop (S2 at full size, slop 0.006 <R>: at most 0.0073 <R> over its
+shear), and the rest of the packing runs Moreau's law untouched.
 """
 
 from __future__ import annotations

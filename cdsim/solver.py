@@ -52,7 +52,8 @@ quasi-static steps these add up (the full-size shears: the deepest penetration
 grew from 6.6 % to 10.4 % of the mean radius for S2, from 8.6 % to 54 % for S1,
 BENCHMARKS.md). The remedy (``solver.gap_recovery_time`` T > 0) is by default
 a projection of the positions after the step, outside this law
-(:mod:`cdsim.projection`: impulses, stresses and the kinetic energy untouched).
+(:mod:`cdsim.projection`: impulses, stresses and the kinetic energy untouched;
+with ``solver.gap_recovery_slop`` only the penetration beyond the slop).
 The alternative, ``solver.gap_recovery: velocity``, extends the gap term to
 a predicted penetration g_m < 0:
 
