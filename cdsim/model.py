@@ -228,7 +228,7 @@ def make_model(
         relaxation=float(relaxation),
         gap_recovery_time=float(gap_recovery_time),
         gap_recovery=_recovery_method(gap_recovery),
-        gap_recovery_slop=float(gap_recovery_slop),
+        gap_recovery_slop=_recovery_slop(gap_recovery_slop, gap_recovery),
         threads=int(threads),
     )
 
@@ -291,3 +291,15 @@ def _recovery_method(method: str) -> str:
     if method not in GAP_RECOVERY_METHODS:
         raise ValueError(f"gap_recovery must be one of {GAP_RECOVERY_METHODS}, not {method!r}")
     return method
+
+
+def _recovery_slop(slop: float, method: str) -> float:
+    """The projection's slop (m): >= 0, and only with the position method."""
+    slop = float(slop)
+    if not slop >= 0.0:
+        raise ValueError(f"gap_recovery_slop must be >= 0 (m), not {slop!r}")
+    if slop > 0.0 and method != "position":
+        raise ValueError(
+            f"gap_recovery_slop applies to gap_recovery 'position' only, not {method!r}"
+        )
+    return slop

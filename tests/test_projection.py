@@ -92,6 +92,14 @@ def test_a_slop_keeps_a_shallow_point_from_being_pushed_past_it():
     assert p[0] > 0.0 and p[1] > 0.0
 
 
+def test_a_slop_must_be_non_negative_and_positional():
+    for slop, method in ((-1e-4, "position"), (1e-4, "velocity"), (float("nan"), "position")):
+        with pytest.raises(ValueError, match="gap_recovery_slop"):
+            make_model(shape=np.zeros(1), sides=np.zeros(1), diameter=np.full(1, D),
+                       density=2600.0, gap_recovery_time=0.05, gap_recovery=method,
+                       gap_recovery_slop=slop)  # fmt: skip
+
+
 def test_without_recovery_the_disk_stays_sunk():
     model, data = _floor_disks([0.9 * R], -9.81, 0.0)
     for _ in range(100):
