@@ -139,11 +139,11 @@ def project(
 ):  # fmt: skip
     """Displacements pushing the n_c points' penetrations out by `fraction` of themselves.
 
-    c_gap (n_c,) end-of-step gaps (m); out_dx, out_dy, out_da (bodies) and
-    out_wall_ds (walls, along the wall normal) are zeroed and filled; work_p
-    (>= n_c) holds the pseudo-impulses: on entry the warm start (the previous
-    step's, matched by contact key as the impulses are; zeros for a cold start),
-    on return the solution. Projected Gauss-Seidel on the module docstring's
+    c_gap (n_c,) end-of-step gaps counted from the slop (m, :func:`end_gaps`);
+    out_dx, out_dy, out_da (bodies) and out_wall_ds (walls, along the wall normal) are
+    zeroed and filled; work_p (>= n_c) holds the pseudo-impulses: on entry the warm
+    start (the previous step's, matched by contact key as the impulses are; zeros for
+    a cold start), on return the solution. Projected Gauss-Seidel on the module docstring's
     complementarity problem from the warm start, `sweeps` sweeps at most, stopped
     early once a sweep changes no pseudo-impulse by more than 1e-12 of the largest.
     Returns the number of points with g < 0 (0: nothing to do, nothing moved, p zeroed).

@@ -91,8 +91,8 @@ def phase(model, data, steps: int, sigma0: float, variants=((1, 0.0, 0.0),), chu
         )
         for t, rec_t, slop in variants
     }  # fmt: skip
-    threads = tuple(runs)
-    rec = {t: ([], [], []) for t in threads}
+    keys = tuple(runs)
+    rec = {t: ([], [], []) for t in keys}
     done = 0
     while done < steps:
         n = min(chunk, steps - done)
@@ -106,7 +106,7 @@ def phase(model, data, steps: int, sigma0: float, variants=((1, 0.0, 0.0),), chu
                 its.append(d.iterations)
                 ncs.append(d.contacts.count)
         done += n
-    return {t: _summary(*rec[t]) for t in threads}, runs[threads[0]][1]
+    return {t: _summary(*rec[t]) for t in keys}, runs[keys[0]][1]
 
 
 def _summary(its, ncs, times):
@@ -141,7 +141,7 @@ def main() -> None:
     ap.add_argument("--chunk", type=int, default=10, help="steps per interleaved chunk")
     ap.add_argument("--out", default="bench-results/engine.csv")
     a = ap.parse_args()
-    threads = tuple(
+    variants = tuple(
         (int(t), float(r), float(s)) for t in a.threads.split(",")
         for r in a.gap_recovery_times.split(",") for s in a.gap_recovery_slops.split(",")
         if float(r) > 0 or float(s) == 0  # a slop without the projection is the same run
@@ -153,11 +153,11 @@ def main() -> None:
     step(m_iso, data)
     rows = []
     n_iso = int(round(a.compaction / a.dt))
-    res, data = phase(m_iso, data, n_iso, 1e4, threads, a.chunk)
+    res, data = phase(m_iso, data, n_iso, 1e4, variants, a.chunk)
     rows += [("isotropic", n_iso, t, r) for t, r in res.items()]
     m_bi = stage_model(model, "biaxial", wall_mass)
     start_stage(m_bi, data, "biaxial", StageState(), 0.01)
-    res, data = phase(m_bi, data, a.biaxial, 1e4, threads, a.chunk)
+    res, data = phase(m_bi, data, a.biaxial, 1e4, variants, a.chunk)
     rows += [("biaxial", a.biaxial, t, r) for t, r in res.items()]
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     header = ["shape", "n", "dt", "tol", "relaxation", "phase", "steps", "ms_per_step_mean",
@@ -169,8 +169,8 @@ def main() -> None:
             if next(csv.reader(f), None) != header:  # an older layout: keep it aside
                 os.replace(a.out, a.out + ".old")
     new = not os.path.exists(a.out)
-    base = {ph: r["ms_per_step_mean"] for ph, _, t, r in rows if t == threads[0]}
-    t0, r0, s0 = threads[0]
+    base = {ph: r["ms_per_step_mean"] for ph, _, t, r in rows if t == variants[0]}
+    t0, r0, s0 = variants[0]
     with open(a.out, "a", newline="") as f:
         w = csv.writer(f)
         if new:
@@ -186,7 +186,7 @@ def main() -> None:
                 f"it={r['iterations_mean']:7.1f} contacts={r['contacts_mean']:8.1f} "
                 f"{r['updates_per_s']:.3e} updates/s ({r['ns_per_update']:.1f} ns)"
                 + (f"  LMGC90 {ref[0]:.0f} ms, {ref[1]} it -> x{speed:.2f}" if ref else "")
-                + (f"  ({vs:.2f}x t={t0} T={r0:g} slop={s0:g})" if t != threads[0] else "")
+                + (f"  ({vs:.2f}x t={t0} T={r0:g} slop={s0:g})" if t != variants[0] else "")
             )
             w.writerow([a.shape, a.n, a.dt, a.tol, a.relaxation, ph, steps, r["ms_per_step_mean"],
                         r["ms_per_step_median"], r["iterations_mean"], r["contacts_mean"],

@@ -71,9 +71,10 @@ def rerun(a: argparse.Namespace) -> Path:
     base = scene.model
     if a.gap_recovery_time is not None:
         base = dataclasses.replace(
-            base, gap_recovery_time=a.gap_recovery_time, gap_recovery=a.gap_recovery,
-            gap_recovery_slop=a.gap_recovery_slop,
-        )  # fmt: skip
+            base, gap_recovery_time=a.gap_recovery_time, gap_recovery=a.gap_recovery
+        )
+    if a.gap_recovery_slop is not None:
+        base = dataclasses.replace(base, gap_recovery_slop=a.gap_recovery_slop)
     if a.dt or a.tolerance:
         base = dataclasses.replace(
             base, dt=a.dt or base.dt, tolerance=a.tolerance or base.tolerance
@@ -108,7 +109,7 @@ def rerun(a: argparse.Namespace) -> Path:
         + (f"_tol{a.tolerance:g}" if a.tolerance else "")
         + (f"_rec{a.gap_recovery_time:g}" if a.gap_recovery_time is not None else "")
         + ("v" if a.gap_recovery_time is not None and a.gap_recovery == "velocity" else "")
-        + (f"_slop{a.gap_recovery_slop:g}" if a.gap_recovery_slop else "")
+        + (f"_slop{a.gap_recovery_slop:g}" if a.gap_recovery_slop is not None else "")
         + (f"_to{a.until_eq:g}" if a.until_eq else "")
     )
     path = a.out / f"twin_{cfg.name}_{tag}.csv"
@@ -177,8 +178,8 @@ def main() -> None:
     ap.add_argument("--gap-recovery-time", type=float, help="solver.gap_recovery_time, s")
     ap.add_argument("--gap-recovery", default="position", choices=("position", "velocity"),
                     help="solver.gap_recovery (with --gap-recovery-time)")  # fmt: skip
-    ap.add_argument("--gap-recovery-slop", type=float, default=0.0,
-                    help="solver.gap_recovery_slop, m (with --gap-recovery-time)")  # fmt: skip
+    ap.add_argument("--gap-recovery-slop", type=float,
+                    help="solver.gap_recovery_slop, m (default: the config's)")  # fmt: skip
     ap.add_argument("--out", type=Path, default=Path("bench-results"))
     ap.add_argument("--compare", type=Path, help="only compare this saved rerun curve")
     ap.add_argument("--until-eq", type=float, help="stop the rerun at this eq (default: config)")

@@ -71,7 +71,8 @@ def test_the_slop_is_left_and_only_the_excess_recovered():
 def test_a_slop_keeps_a_shallow_point_from_being_pushed_past_it():
     """Projected displacements with the slop: a point within the slop counts as open, so
     another point's push may deepen it to the slop and no further (the hard constraint
-    moved to -slop), and the point beyond the slop loses the fraction of its excess."""
+    moved to -slop). The deep point's target cannot be met, so its soft constraint gives
+    way: the converged solution of the complementarity problem, not a sweep order's."""
     model, data = _floor_disks([0.0], 0.0, 0.05)  # geometry only
     # a disk between a deep point (below, on the floor) and a shallow one (above, a wall
     # of infinite mass): with the slop the shallow one may take up to s more
@@ -84,7 +85,7 @@ def test_a_slop_keeps_a_shallow_point_from_being_pushed_past_it():
     dx, dy, da, ds, p = projected_displacements(
         ci, cj, nx, ny, zeros, zeros, wnn, np.array([deep, shallow]), 0.5,
         model.body_inv_mass, model.body_inv_inertia, np.array([0.0, 0.0]),
-        np.array([1.0, -1.0]), np.zeros(2), softness=0.0, slop=slop,
+        np.array([1.0, -1.0]), np.zeros(2), sweeps=500, slop=slop,
     )  # fmt: skip
     # wanted: 0.5 x (1e-3 - 1e-4) = 4.5e-4 up; allowed: the lid's point to -slop, 0.6e-4
     assert dy[0] == pytest.approx(0.6e-4, rel=1e-9)
