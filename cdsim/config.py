@@ -91,6 +91,10 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
                                    velocities relax toward the box's
                                    homothetic field with this time
                                    constant (0: off, walls alone)
+                                 stress_control_from: number in (0, 1]:  0.9
+                                   phase 1 (stress control) begins once
+                                   both moving walls carry this x
+                                   confining_stress
                                  until: mapping, all keys optional       (defaults)
                                    kinetic_energy: > 0, kinetic energy   1e-6
                                      / (confining_stress x box area)
@@ -153,6 +157,7 @@ DEFAULT_GAP_RECOVERY_SLOP = 0.0  # m: penetration the projection leaves alone
 DEFAULT_THREADS = 1  # threads of the NLGS sweep (1 or 2; 2 sweeps in two parts)
 DEFAULT_ISOTROPIC_MAX_DURATION = 20.0  # s
 DEFAULT_RELAXATION_TIME = 0.01  # s, isotropic phase 0: grain velocities toward the homothetic field
+DEFAULT_STRESS_CONTROL_FROM = 0.9  # x confining_stress on both moving walls: phase 1 begins
 DEFAULT_KINETIC_ENERGY = 1e-6  # kinetic energy / (confining_stress x box area)
 DEFAULT_STRESS_ERROR = 0.01  # relative gap of each wall stress to confining_stress
 DEFAULT_CHECKS = 10  # consecutive checks the criteria must hold
@@ -226,6 +231,7 @@ STAGE_KEYS = {
         "max_duration",
         "strain_rate",
         "relaxation_time",
+        "stress_control_from",
         "until",
         "every",
     ),
@@ -338,6 +344,7 @@ class StageSpec:
     every: int | None = None  # record every n-th step; None: output.every
     strain_rate: float | None = None  # 1/s, isotropic homothetic phase; None: auto
     relaxation_time: float = DEFAULT_RELAXATION_TIME  # s, isotropic phase 0; 0: off
+    stress_control_from: float | None = None  # x confining_stress, isotropic: phase 1 from
 
 
 @dataclass(frozen=True)
@@ -866,6 +873,11 @@ def _parse_stage(item: Any, path: str, generated: bool) -> StageSpec:
             max_duration=s.get("max_duration", _POSITIVE, DEFAULT_ISOTROPIC_MAX_DURATION),
             strain_rate=s.get("strain_rate", _POSITIVE, None),
             relaxation_time=s.get("relaxation_time", _NON_NEGATIVE, DEFAULT_RELAXATION_TIME),
+            stress_control_from=s.get(
+                "stress_control_from",
+                _number(0.0, 1.0, lo_open=True),
+                DEFAULT_STRESS_CONTROL_FROM,
+            ),
             until=_parse_isotropic_until(s),
             every=every,
         )
@@ -1053,16 +1065,24 @@ NEUTRAL_ADDITIONS = {
     ("solver", "gap_recovery"): DEFAULT_GAP_RECOVERY,
     ("solver", "gap_recovery_slop"): 0.0,
 }
+# Stage keys added later, with the value every run file written before them had: an
+# isotropic stage switched to stress control at 0.9 sigma0; other kinds have none (None).
+NEUTRAL_STAGE_ADDITIONS = {"stress_control_from": (None, 0.9)}
 
 
 def config_hash(config: Config) -> str:
     """sha256 (hex) of the canonical JSON of the parsed config, without text and source
-    (and without the NEUTRAL_ADDITIONS at their neutral value)."""
+    (and without the NEUTRAL_ADDITIONS and NEUTRAL_STAGE_ADDITIONS at their neutral
+    values)."""
     data = dataclasses.asdict(config)
     del data["text"], data["source"]
     for (section, key), neutral in NEUTRAL_ADDITIONS.items():
         if data[section][key] == neutral:
             del data[section][key]
+    for stage in data["stages"]:
+        for key, neutral in NEUTRAL_STAGE_ADDITIONS.items():
+            if stage[key] in neutral:
+                del stage[key]
     blob = json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(blob.encode("utf-8")).hexdigest()
 

@@ -467,7 +467,8 @@ def run_config(
                 iso = {}
                 if spec.kind == "isotropic":  # the config always fills an isotropic until
                     iso = dict(kinetic_tol=u.kinetic_energy, stress_tol=u.stress_error,
-                               checks=u.checks, check_every=u.check_every)  # fmt: skip
+                               checks=u.checks, check_every=u.check_every,
+                               stress_control_from=spec.stress_control_from)  # fmt: skip
                 run_stage(
                     model, data, name=spec.name, kind=spec.kind, state=stage_state,
                     every=spec.every or outp.every, on_record=on_record,

@@ -19,8 +19,8 @@ bottom (+y), top (-y).
   to 2.6). Auto strain_rate: the faster wall moves at most 2 % of the
   smallest diameter per step. In this phase the grains' velocities relax toward
   the homothetic field with time constant ``relaxation_time``
-  (:func:`relax_to_homothetic`). When both stresses exceed PHASE1_STRESS =
-  0.9 sigma0, phase 1
+  (:func:`relax_to_homothetic`). When both stresses reach ``stress_control_from``
+  x sigma0 (default PHASE1_STRESS = 0.9), phase 1
   (stress control): the right and top walls carry forces sigma0 x (current
   side length) along their normals, updated every step; in equilibrium the
   fixed walls react sigma0. Equilibrium (documented criterion), tested every
@@ -54,7 +54,7 @@ LEFT, RIGHT, BOTTOM, TOP = 0, 1, 2, 3
 BOX_WALLS = ("left", "right", "bottom", "top")
 BOX_NORMALS = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0))
 QUASI_STATIC_LIMIT = 1e-3
-PHASE1_STRESS = 0.9  # isotropic: stress control once both moving walls carry this x sigma0
+PHASE1_STRESS = 0.9  # isotropic default: stress control once both moving walls carry this x sigma0
 
 
 @dataclass
@@ -248,6 +248,7 @@ def run_stage(
     wall_mass: np.ndarray | None = None,
     strain_rate: float | None = None,
     relaxation_time: float = 0.0,
+    stress_control_from: float = PHASE1_STRESS,
     stop_requested: Callable[[], bool] = lambda: False,
 ) -> StageState:
     """Run one stage to its end, or until stop_requested() is true at the end of a step.
@@ -275,7 +276,7 @@ def run_stage(
             r = data.wall_reaction
             s_right = -r[RIGHT, 0] / height / confining_stress
             s_top = -r[TOP, 1] / width / confining_stress
-            if s_right >= PHASE1_STRESS and s_top >= PHASE1_STRESS:
+            if s_right >= stress_control_from and s_top >= stress_control_from:
                 state.phase = 1
                 model = stage_model(base, kind, wall_mass, 1)
                 data.wall_vx[RIGHT] = data.wall_vy[TOP] = 0.0

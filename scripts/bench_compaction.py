@@ -13,6 +13,11 @@ sigma0.
     python scripts/bench_compaction.py                       # 1000 pentagons and disks
     python scripts/bench_compaction.py --shape polygon --n 4000
     python scripts/bench_compaction.py --relaxation-times 0,0.003,0.01,0.03
+    python scripts/bench_compaction.py --shape polygon --n 4000 --rate-scales 0.5,1,2 \
+        --gap-recovery-time 0.05 --gap-recovery-slop 1e-4 --trace
+
+`--rate-scales` multiplies phase 0's auto strain rate (`strain_rate`); `--trace` writes
+each run's per-step solid fraction, sweeps, contacts and wall stresses.
 
 Runs are sequential (one core); numba compiles before the first timed run. Prints a line
 per run and appends them to bench-results/compaction.csv.
@@ -22,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import itertools
 import math
 import os
 import platform
@@ -30,11 +36,13 @@ from pathlib import Path
 
 import numpy as np
 
+from cdsim import stages
 from cdsim.config import parse_text
 from cdsim.run import build_scene
 from cdsim.simulate import kinetic_energy
 from cdsim.stages import (
     StageState,
+    auto_strain_rate,
     box_dimensions,
     run_stage,
     stage_model,
@@ -44,6 +52,10 @@ from cdsim.stages import (
 )
 
 SIGMA0 = 1.0e4
+TRACE_COLUMNS = (
+    "step", "phase", "solid_fraction", "sweeps", "contacts",
+    "sxx_over_sigma0", "syy_over_sigma0", "kinetic_energy", "wall_s",
+)  # fmt: skip
 
 CONFIG = """
 name: bench-compaction
@@ -60,7 +72,7 @@ sample:
   aspect_ratio: 2.0
   wall_mass: auto
 solver: {{dt: {dt}, tolerance: 1.666e-4, max_iterations: 2000, theta: 0.5,
-         gap_recovery_time: {recovery}}}
+         gap_recovery_time: {recovery}, gap_recovery_slop: {slop}}}
 stages:
   - name: compaction
     kind: isotropic
@@ -74,11 +86,20 @@ output: {{every: 1000000}}
 
 def compact(
     shape: str, n: int, seed: int, dt: float, tau: float, max_duration: float,
-    recovery: float = 0.0,
+    recovery: float = 0.0, slop: float = 0.0, rate_scale: float = 1.0,
+    trace: str | None = None, phase1_stress: float = stages.PHASE1_STRESS,
 ) -> dict:  # fmt: skip
+    """One compaction; `rate_scale` multiplies the auto strain rate of phase 0.
+
+    `phase1_stress`: stress control begins once both moving walls carry this x sigma0
+    (the stage's `stress_control_from`).
+
+    `trace`: a CSV path that gets one row per step (phase, solid fraction, sweeps,
+    contacts, the moving walls' stresses over sigma0, kinetic energy).
+    """
     text = CONFIG.format(
         seed=seed, shape=shape, sides="  sides: 5\n" if shape == "polygon" else "", n=n,
-        dt=dt, tau=tau, max_duration=max_duration, recovery=recovery,
+        dt=dt, tau=tau, max_duration=max_duration, recovery=recovery, slop=slop,
     )  # fmt: skip
     cfg = parse_text(text, source="bench-compaction.yaml")
     spec = cfg.stages[0]
@@ -87,9 +108,17 @@ def compact(
     st = StageState()
     start_stage(stage_model(model, "isotropic", scene.wall_mass, 0), data, "isotropic", st, 0.0)
     its = {0: [], 1: []}
+    grain_area = float(model.body_mass.sum()) / model.density  # mass = density x area
+    rows: list[tuple] = []
 
     def record(p, s):
         its[s.phase].append(p.iterations)
+        if trace is not None:
+            rows.append((
+                p.step, s.phase, grain_area / (p.width * p.height), p.iterations, p.n_contacts,
+                p.sxx_walls / SIGMA0, p.syy_walls / SIGMA0, p.kinetic_energy,
+                time.perf_counter() - t0,
+            ))  # fmt: skip
 
     u = spec.until
     t0 = time.perf_counter()
@@ -98,13 +127,19 @@ def compact(
         on_record=record, confining_stress=SIGMA0, max_duration=spec.max_duration,
         kinetic_tol=u.kinetic_energy, stress_tol=u.stress_error, checks=u.checks,
         check_every=u.check_every, wall_mass=scene.wall_mass,
-        relaxation_time=spec.relaxation_time,
+        strain_rate=rate_scale * auto_strain_rate(model, st.l0, st.h0),
+        relaxation_time=spec.relaxation_time, stress_control_from=phase1_stress,
     )  # fmt: skip
     wall = time.perf_counter() - t0
+    if trace is not None:
+        Path(trace).parent.mkdir(parents=True, exist_ok=True)
+        with open(trace, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(TRACE_COLUMNS)
+            w.writerows(rows)
     width, height = box_dimensions(data)
     loads = wall_loads(data, width, height)
     sxx, syy = wall_stresses(data, width, height)
-    grain_area = float(model.body_mass.sum()) / model.density  # mass = density x area
 
     def stats(a):
         return (float(np.mean(a)), int(np.max(a))) if a else (math.nan, 0)
@@ -118,7 +153,8 @@ def compact(
         "solid_fraction": grain_area / (width * height), "h_over_l": height / width,
         "q_over_p": abs(syy - sxx) / (sxx + syy),
         "stress_error": max(abs(s / SIGMA0 - 1.0) for s in loads),
-        "gap_recovery_time": recovery,
+        "gap_recovery_time": recovery, "gap_recovery_slop": slop, "rate_scale": rate_scale,
+        "phase1_stress": phase1_stress,
         "kinetic_ratio": kinetic_energy(model, data) / (SIGMA0 * width * height),
     }  # fmt: skip
 
@@ -133,14 +169,32 @@ def main() -> None:
     ap.add_argument("--relaxation-times", default="0,0.01", help="comma-separated, s")
     ap.add_argument("--gap-recovery-time", type=float, default=0.0,
                     help="solver.gap_recovery_time, s (0: Moreau's law)")  # fmt: skip
+    ap.add_argument("--gap-recovery-slop", type=float, default=0.0,
+                    help="solver.gap_recovery_slop, m")  # fmt: skip
+    ap.add_argument("--rate-scales", default="1",
+                    help="comma-separated multiples of phase 0's auto strain rate")  # fmt: skip
+    ap.add_argument("--phase1-stresses", default=str(stages.PHASE1_STRESS),
+                    help="comma-separated: stress control from this x sigma0")  # fmt: skip
+    ap.add_argument("--trace", action="store_true",
+                    help="per-step CSV: bench-results/compaction_trace_*.csv")  # fmt: skip
     ap.add_argument("--out", default="bench-results/compaction.csv")
     a = ap.parse_args()
     compact("disk", 30, 1, a.dt, 0.01, 0.05)  # compile outside the timings
     compact("polygon", 30, 1, a.dt, 0.01, 0.05)
     rows = []
     for shape in a.shape.split(","):
-        for tau in (float(x) for x in a.relaxation_times.split(",")):
-            r = compact(shape, a.n, a.seed, a.dt, tau, a.max_duration, a.gap_recovery_time)
+        for tau, scale, p1 in itertools.product(
+            [float(x) for x in a.relaxation_times.split(",")],
+            [float(x) for x in a.rate_scales.split(",")],
+            [float(x) for x in a.phase1_stresses.split(",")],
+        ):
+            tag = (f"{shape}_{a.n}_s{a.seed}_tau{tau:g}_rate{scale:g}_p1{p1:g}"
+                   f"_T{a.gap_recovery_time:g}_slop{a.gap_recovery_slop:g}")  # fmt: skip
+            trace = f"bench-results/compaction_trace_{tag}.csv" if a.trace else None
+            r = compact(
+                shape, a.n, a.seed, a.dt, tau, a.max_duration, a.gap_recovery_time,
+                a.gap_recovery_slop, scale, trace, p1,
+            )  # fmt: skip
             rows.append(r)
             print(
                 f"{shape:7s} n={r['n']} seed={r['seed']} tau={tau:g} s: {r['wall_s']:7.1f} s wall,"
@@ -150,7 +204,8 @@ def main() -> None:
                 f"{r['sweeps_phase1_mean']:.0f} max {r['sweeps_phase1_max']}; phi "
                 f"{r['solid_fraction']:.4f} h/l {r['h_over_l']:.3f} q/p {r['q_over_p']:.4f} "
                 f"stress error {r['stress_error']:.4f} KE/(sigma0 A) {r['kinetic_ratio']:.2e} "
-                f"(recovery {r['gap_recovery_time']:g} s)",
+                f"(recovery {r['gap_recovery_time']:g} s, slop {r['gap_recovery_slop']:g} m, "
+                f"rate x{r['rate_scale']:g}, phase 1 from {p1:g} sigma0)",
                 flush=True,
             )
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)

@@ -33,6 +33,7 @@ from cdsim.config import (
     parse_config,
     parse_text,
 )
+from cdsim.stages import PHASE1_STRESS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -280,12 +281,22 @@ def test_frozen_tuples_and_hash(tmp_path: Path) -> None:
     del canon["text"], canon["source"]
     del canon["solver"]["gap_recovery_time"], canon["solver"]["gap_recovery"]
     del canon["solver"]["gap_recovery_slop"]
+    for stage in canon["stages"]:
+        del stage["stress_control_from"]
     blob = json.dumps(canon, sort_keys=True, separators=(",", ":"), allow_nan=False)
     assert hashlib.sha256(blob.encode()).hexdigest() == digest
     sample = parse_config(BASES["sample"])
     assert sample.stages[0].relaxation_time == 0.01
     off = parse_config(_mutated("sample", "stages[0].relaxation_time", 0))
     assert off.stages[0].relaxation_time == 0.0
+    # the stage key added later: absent and at 0.9 (what every older run file did) hash
+    # alike; another fraction is another config
+    assert sample.stages[0].stress_control_from == 0.9 == PHASE1_STRESS
+    assert sample.stages[1].stress_control_from is None  # the biaxial stage has none
+    same = parse_config(_mutated("sample", "stages[0].stress_control_from", 0.9))
+    early = parse_config(_mutated("sample", "stages[0].stress_control_from", 0.1))
+    assert early.stages[0].stress_control_from == 0.1
+    assert config_hash(same) == config_hash(sample) != config_hash(early)
     assert config_hash(two) != digest
     slop = parse_config(_mutated("bodies", "solver.gap_recovery_slop", 1e-4))
     assert config.solver.gap_recovery_slop == 0.0 and slop.solver.gap_recovery_slop == 1e-4
@@ -350,7 +361,7 @@ BAD = [
     ("sample", "sample.box", 1, "sample.box", ["allowed keys: shape, sides, count, size_classes"]),
     ("sample", "stages[0].velocity", 0.01, "stages[0].velocity",
      ["unknown key for kind: isotropic",
-      "max_duration, strain_rate, relaxation_time, until, every"]),
+      "max_duration, strain_rate, relaxation_time, stress_control_from, until, every"]),
     ("sample", "stages[0].until", {"eq": 0.4}, "stages[0].until.eq",
      ["allowed keys: kinetic_energy, stress_error, checks, check_every"]),
     ("sample", "stages[1].until", {"ep": 0.4}, "stages[1].until.ep",
@@ -499,6 +510,10 @@ BAD = [
      ["must be a number >= 0", "got -1"]),
     ("sample", "stages[0].relaxation_time", "fast", "stages[0].relaxation_time",
      ["must be a number >= 0", "got 'fast'"]),
+    ("sample", "stages[0].stress_control_from", 0, "stages[0].stress_control_from",
+     ["must be a number in (0, 1]", "got 0"]),
+    ("sample", "stages[0].stress_control_from", 1.5, "stages[0].stress_control_from",
+     ["must be a number in (0, 1]", "got 1.5"]),
     # generated samples
     ("sample", "sample.size_classes[2].fraction", 0.06, "sample.size_classes",
      ["fractions (by number) must sum to 1 within 1e-06, got 0.9"]),

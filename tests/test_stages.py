@@ -195,6 +195,61 @@ def test_relaxation_time_does_not_touch_phase_1():
         np.testing.assert_array_equal(a, b)
 
 
+def _moving_wall_stresses(scene) -> tuple[float, float]:
+    """The right and top walls' normal stresses over sigma0, from their reactions."""
+    d = scene.data
+    width, height = box_dimensions(d)
+    return (-d.wall_reaction[RIGHT, 0] / height / SIGMA0,
+            -d.wall_reaction[TOP, 1] / width / SIGMA0)  # fmt: skip
+
+
+@pytest.mark.parametrize("fraction", [0.1, 0.9])
+def test_stress_control_begins_once_both_moving_walls_carry_the_set_stress(fraction):
+    """Phase 0 drives the walls until both the right and top walls carry
+    ``stress_control_from`` x sigma0 (their reactions after a step); the next step is
+    stress-controlled. Every earlier step had one wall below that stress."""
+    scene, _, st = _loose_box()
+    seen: list[tuple[int, float, float]] = []
+
+    def record(p, s):
+        seen.append((s.phase, *_moving_wall_stresses(scene)))
+
+    run_stage(
+        scene.model, scene.data, name="compaction", kind="isotropic", state=st, every=1,
+        on_record=record, confining_stress=SIGMA0, max_duration=3.0,
+        wall_mass=scene.wall_mass, relaxation_time=0.01, stress_control_from=fraction,
+    )  # fmt: skip
+    phases = np.array([ph for ph, _, _ in seen])
+    first = int(np.argmax(phases == 1))
+    assert phases[first] == 1 and not phases[:first].any() and phases[first:].all()
+    before = np.array([min(r, t) for _, r, t in seen[: first - 1]])
+    _, r, t = seen[first - 1]  # the reactions the switch was decided on
+    assert min(r, t) >= fraction
+    assert (before < fraction).all()
+
+
+def test_an_earlier_switch_to_stress_control_loads_the_walls_at_sigma0_sooner():
+    """Switching at 0.1 sigma0 hands the last of the compaction to the stress-controlled
+    walls: phase 1 starts earlier than at 0.9, and the packing still ends at rest under
+    sigma0 (the equilibrium test met). On this 120-disk box phase 1 starts at step 414
+    against 528."""
+    starts = {}
+    for fraction in (0.1, 0.9):
+        scene, _, st = _loose_box()
+        phases: list[int] = []
+        u = parse_text(CONFIG, source="c.yaml").stages[0].until
+        run_stage(
+            scene.model, scene.data, name="compaction", kind="isotropic", state=st,
+            every=1, on_record=lambda p, s, ph=phases: ph.append(s.phase),
+            confining_stress=SIGMA0, max_duration=6.0, kinetic_tol=u.kinetic_energy,
+            stress_tol=u.stress_error, checks=u.checks, check_every=u.check_every,
+            wall_mass=scene.wall_mass, relaxation_time=0.01, stress_control_from=fraction,
+        )  # fmt: skip
+        assert st.reason == "equilibrium reached", (fraction, st.reason)
+        starts[fraction] = phases.index(1)
+    assert starts[0.1] < starts[0.9]
+
+
 FAST_SHEAR = """
 name: fast-shear
 seed: 2
