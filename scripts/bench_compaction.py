@@ -95,7 +95,7 @@ def compact(
     (the stage's `stress_control_from`).
 
     `trace`: a CSV path that gets one row per step (phase, solid fraction, sweeps,
-    contacts, the moving walls' stresses over sigma0, kinetic energy).
+    contacts, the wall stresses sxx and syy over sigma0, kinetic energy, wall time).
     """
     text = CONFIG.format(
         seed=seed, shape=shape, sides="  sides: 5\n" if shape == "polygon" else "", n=n,
