@@ -494,6 +494,13 @@ def step(model: Model, data: Data) -> None:
     data.step += 1
 
 
+# step()'s calls, in its order: what a profiler runs one by one to time each stage
+# (scripts/bench_fullsize.py --stages); tests/test_simulate.py checks that running them
+# in turn is step().
+STAGES = ("predict", "detect", "prepare", "free_velocity", "solve", "integrate",
+          "project_positions", "enforce_wall_modes")  # fmt: skip
+
+
 @njit(cache=True)
 def _normal_only(mode, nx, ny, vx, vy):
     for w in range(mode.size):

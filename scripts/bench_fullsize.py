@@ -50,8 +50,7 @@ def main() -> None:
     data = scene.data
     times, its, ncs = [], [], []
     # simulate.step's stages, in its order (timed one by one with --stages)
-    stages = (simulate.predict, simulate.detect, simulate.prepare, simulate.free_velocity,
-              simulate.solve, simulate.integrate, simulate.enforce_wall_modes)  # fmt: skip
+    stages = tuple(getattr(simulate, name) for name in simulate.STAGES)
     split = {f.__name__: [] for f in (set_box_forces, *stages)}
     for _ in range(a.steps + 1):
         t0 = time.perf_counter()

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from scenes import disk_box, disk_column, piston_box
 
+from cdsim import simulate
 from cdsim.contacts import KIND_DISK_DISK
 from cdsim.model import make_data, make_model
 from cdsim.simulate import contact_forces, kinetic_energy, step
@@ -141,6 +142,27 @@ def _sunk_disk(recovery_time: float, sink: float, method: str = "velocity"):
     )  # fmt: skip
     data = make_data(model, x=[0.0], y=[d / 2 - sink], wall_point=[[0.0, 0.0]])
     return model, data
+
+
+def test_the_named_stages_run_in_turn_are_a_step():
+    """simulate.STAGES, called one by one (how scripts/bench_fullsize.py --stages times a
+    step), advance the state exactly as step() does: here with the position projection
+    on, so a stage left out of the list (the projection was once) changes the result."""
+    runs = []
+    for by_stage in (False, True):
+        model, data = _sunk_disk(0.02, 0.1 * 0.0125, method="position")
+        for _ in range(30):
+            if by_stage:
+                for name in simulate.STAGES:
+                    getattr(simulate, name)(model, data)
+                data.time += model.dt
+                data.step += 1
+            else:
+                step(model, data)
+        runs.append((data.body_y.copy(), data.body_vy.copy(), data.time, data.step))
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
+    assert runs[0][2:] == runs[1][2:]
 
 
 @pytest.mark.parametrize("recovery_time", [0.02, 0.1])
