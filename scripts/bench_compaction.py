@@ -36,11 +36,11 @@ from pathlib import Path
 
 import numpy as np
 
-from cdsim import stages
 from cdsim.config import parse_text
 from cdsim.run import build_scene
 from cdsim.simulate import kinetic_energy
 from cdsim.stages import (
+    PHASE1_STRESS,
     StageState,
     auto_strain_rate,
     box_dimensions,
@@ -87,7 +87,7 @@ output: {{every: 1000000}}
 def compact(
     shape: str, n: int, seed: int, dt: float, tau: float, max_duration: float,
     recovery: float = 0.0, slop: float = 0.0, rate_scale: float = 1.0,
-    trace: str | None = None, phase1_stress: float = stages.PHASE1_STRESS,
+    trace: str | None = None, phase1_stress: float = PHASE1_STRESS,
 ) -> dict:  # fmt: skip
     """One compaction; `rate_scale` multiplies the auto strain rate of phase 0.
 
@@ -173,7 +173,7 @@ def main() -> None:
                     help="solver.gap_recovery_slop, m")  # fmt: skip
     ap.add_argument("--rate-scales", default="1",
                     help="comma-separated multiples of phase 0's auto strain rate")  # fmt: skip
-    ap.add_argument("--phase1-stresses", default=str(stages.PHASE1_STRESS),
+    ap.add_argument("--phase1-stresses", default=str(PHASE1_STRESS),
                     help="comma-separated: stress control from this x sigma0")  # fmt: skip
     ap.add_argument("--trace", action="store_true",
                     help="per-step CSV: bench-results/compaction_trace_*.csv")  # fmt: skip
