@@ -94,7 +94,8 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
                                  stress_control_from: number in (0, 1]:  0.9
                                    phase 1 (stress control) begins once
                                    both moving walls carry this x
-                                   confining_stress
+                                   confining_stress (and half the grains
+                                   have two loaded contacts)
                                  until: mapping, all keys optional       (defaults)
                                    kinetic_energy: > 0, kinetic energy   1e-6
                                      / (confining_stress x box area)

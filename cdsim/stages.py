@@ -10,26 +10,29 @@ consecutive equilibrium checks, the strain reference) lives in
 Box samples have four walls, in this order: left (normal +x), right (-x),
 bottom (+y), top (-y).
 
-- isotropic: the left and bottom walls are fixed, the right and top walls
-  move, in two phases. Phase 0 (homothetic): the right and top walls move in
-  at velocities strain_rate x (box width, height), each slowed by the factor
-  clip(1 - s_w/sigma0, 0.02, 1) as its own stress s_w grows, so the box keeps
-  its aspect ratio while the loose packing densifies (force-driven walls from
-  a loose lattice compact the shorter direction much faster: h/l went from 2
-  to 2.6). Auto strain_rate: the faster wall moves at most 2 % of the
-  smallest diameter per step. In this phase the grains' velocities relax toward
-  the homothetic field with time constant ``relaxation_time``
-  (:func:`relax_to_homothetic`). When both stresses reach ``stress_control_from``
-  x sigma0 (default PHASE1_STRESS = 0.9), phase 1
-  (stress control): the right and top walls carry forces sigma0 x (current
-  side length) along their normals, updated every step; in equilibrium the
-  fixed walls react sigma0. Equilibrium (documented criterion), tested every
-  ``check_every`` steps of phase 1 and required on ``checks`` consecutive
-  tests: kinetic energy of the non-rattler grains (those with at least two
-  force-carrying contacts: a rattler in zero gravity keeps flying in its
-  cage) / (sigma0 x box area) < ``kinetic_energy`` and every wall's normal
-  reaction within ``stress_error`` (relative) of sigma0 x its length. The
-  stage stops there or at ``max_duration`` (then a warning).
+- isotropic: the left and bottom walls are fixed, the right and top walls move,
+  in two phases. Phase 0 (homothetic): the right and top walls move in at
+  velocities strain_rate x (box width, height), each slowed by the factor
+  clip(1 - s_w/sigma0, 0.02, 1) as its own stress s_w grows, so the box keeps its
+  aspect ratio while the loose packing densifies (force-driven walls from a
+  loose lattice compact the shorter direction much faster: h/l went from 2 to
+  2.6). Auto strain_rate: the faster wall moves at most 2 % of the smallest
+  diameter per step. In this phase the grains' velocities relax toward the
+  homothetic field with time constant ``relaxation_time``
+  (:func:`relax_to_homothetic`). When both stresses reach
+  ``stress_control_from`` x sigma0 (default PHASE1_STRESS = 0.9) and the packing
+  is jammed (at least JAMMED_SHARE of the grains have two or more force-carrying
+  contacts, :func:`jammed_share`: an impact of the walls on the loose lattice
+  can lift their stresses but loads no network), phase 1 (stress control): the
+  right and top walls carry forces sigma0 x (current side length) along their
+  normals, updated every step; in equilibrium the fixed walls react sigma0.
+  Equilibrium (documented criterion), tested every ``check_every`` steps of
+  phase 1 and required on ``checks`` consecutive tests: kinetic energy of the
+  non-rattler grains (those with at least two force-carrying contacts: a rattler
+  in zero gravity keeps flying in its cage) / (sigma0 x box area) <
+  ``kinetic_energy`` and every wall's normal reaction within ``stress_error``
+  (relative) of sigma0 x its length. The stage stops there or at
+  ``max_duration`` (then a warning).
 - biaxial: the bottom is fixed, the top moves down at ``velocity``, the
   lateral walls carry sigma0 x current height; strains e1 = -ln(h/h0),
   e2 = -ln(l/l0), eq = e1 - e2 are measured from the stage's start; the stage
@@ -55,6 +58,7 @@ BOX_WALLS = ("left", "right", "bottom", "top")
 BOX_NORMALS = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0))
 QUASI_STATIC_LIMIT = 1e-3
 PHASE1_STRESS = 0.9  # isotropic default: stress control once both moving walls carry this x sigma0
+JAMMED_SHARE = 0.5  # isotropic: ... and this share of the grains has >= 2 loaded contacts
 
 
 @dataclass
@@ -197,6 +201,31 @@ def active_kinetic_energy(model: Model, data: Data) -> float:
     )
 
 
+def jammed_share(model: Model, data: Data) -> float:
+    """Share of the grains with at least two force-carrying contacts (walls included).
+
+    A contact is force-carrying when its normal impulse is positive; the two
+    points of an edge-to-edge contact (slots 0 and 1, consecutive rows) are one
+    contact, loaded when either point is. Rattlers and the grains of a loose
+    lattice have fewer than two; a jammed packing has most grains above
+    (about 0.9 for the study's samples at the end of compaction).
+    """
+    c = data.contacts
+    nc = c.count
+    if model.n_bodies == 0:
+        return 0.0
+    rn = data.contact_rn[:nc].copy()
+    second = np.flatnonzero(c.slot[:nc] == 1)
+    rn[second - 1] += rn[second]  # a pair is loaded when either of its points is
+    keep = (rn > 0.0) & (c.slot[:nc] == 0)
+    i = c.i[:nc][keep]
+    j = c.j[:nc][keep]
+    count = np.bincount(i, minlength=model.n_bodies) + np.bincount(
+        j[j >= 0], minlength=model.n_bodies
+    )
+    return float(np.count_nonzero(count >= 2)) / model.n_bodies
+
+
 def set_box_forces(model: Model, data: Data, sigma0: float) -> None:
     """Imposed forces sigma0 x current side length on the force-driven box walls."""
     width, height = box_dimensions(data)
@@ -276,7 +305,11 @@ def run_stage(
             r = data.wall_reaction
             s_right = -r[RIGHT, 0] / height / confining_stress
             s_top = -r[TOP, 1] / width / confining_stress
-            if s_right >= stress_control_from and s_top >= stress_control_from:
+            if (
+                s_right >= stress_control_from
+                and s_top >= stress_control_from
+                and jammed_share(model, data) >= JAMMED_SHARE
+            ):
                 state.phase = 1
                 model = stage_model(base, kind, wall_mass, 1)
                 data.wall_vx[RIGHT] = data.wall_vy[TOP] = 0.0

@@ -5,16 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from cdsim import stages
 from cdsim.config import parse_text
 from cdsim.run import build_scene
 from cdsim.simulate import step
 from cdsim.stages import (
     BOTTOM,
+    JAMMED_SHARE,
     LEFT,
     RIGHT,
     TOP,
     StageState,
     box_dimensions,
+    jammed_share,
     relax_to_homothetic,
     run_stage,
     set_box_forces,
@@ -206,33 +209,34 @@ def _moving_wall_stresses(scene) -> tuple[float, float]:
 @pytest.mark.parametrize("fraction", [0.1, 0.9])
 def test_stress_control_begins_once_both_moving_walls_carry_the_set_stress(fraction):
     """Phase 0 drives the walls until both the right and top walls carry
-    ``stress_control_from`` x sigma0 (their reactions after a step); the next step is
-    stress-controlled. Every earlier step had one wall below that stress."""
+    ``stress_control_from`` x sigma0 (their reactions after a step) and at least
+    JAMMED_SHARE of the grains have two loaded contacts; the next step is
+    stress-controlled. Every earlier step failed one of the three."""
     scene, _, st = _loose_box()
-    seen: list[tuple[int, float, float]] = []
+    seen: list[tuple[int, float, float, float]] = []
 
     def record(p, s):
-        seen.append((s.phase, *_moving_wall_stresses(scene)))
+        seen.append((s.phase, *_moving_wall_stresses(scene), jammed_share(scene.model, scene.data)))
 
     run_stage(
         scene.model, scene.data, name="compaction", kind="isotropic", state=st, every=1,
         on_record=record, confining_stress=SIGMA0, max_duration=3.0,
         wall_mass=scene.wall_mass, relaxation_time=0.01, stress_control_from=fraction,
     )  # fmt: skip
-    phases = np.array([ph for ph, _, _ in seen])
+    phases = np.array([x[0] for x in seen])
     first = int(np.argmax(phases == 1))
     assert phases[first] == 1 and not phases[:first].any() and phases[first:].all()
-    before = np.array([min(r, t) for _, r, t in seen[: first - 1]])
-    _, r, t = seen[first - 1]  # the reactions the switch was decided on
-    assert min(r, t) >= fraction
-    assert (before < fraction).all()
+    _, r, t, share = seen[first - 1]  # the state the switch was decided on
+    assert min(r, t) >= fraction and share >= JAMMED_SHARE
+    for _, r, t, share in seen[: first - 1]:
+        assert min(r, t) < fraction or share < JAMMED_SHARE
 
 
 def test_an_earlier_switch_to_stress_control_loads_the_walls_at_sigma0_sooner():
     """Switching at 0.1 sigma0 hands the last of the compaction to the stress-controlled
     walls: phase 1 starts earlier than at 0.9, and the packing still ends at rest under
-    sigma0 (the equilibrium test met). On this 120-disk box phase 1 starts at step 414
-    against 528."""
+    sigma0 (the equilibrium test met). On this 120-disk box phase 1 starts after 462
+    steps against 528."""
     starts = {}
     for fraction in (0.1, 0.9):
         scene, _, st = _loose_box()
@@ -248,6 +252,96 @@ def test_an_earlier_switch_to_stress_control_loads_the_walls_at_sigma0_sooner():
         assert st.reason == "equilibrium reached", (fraction, st.reason)
         starts[fraction] = phases.index(1)
     assert starts[0.1] < starts[0.9]
+
+
+def _impact_compaction(monkeypatch, share: float):
+    """The loose box with its right and top walls moved onto the outermost grains (as
+    the full-size disk lattice is generated), compacted with stress control from 0.1
+    sigma0 and the jam test at `share`; returns the per-step (phase, right, top,
+    jammed share), the end state's reason and the aspect ratios h/l at start and end."""
+    monkeypatch.setattr(stages, "JAMMED_SHARE", share)
+    scene, _, st = _loose_box()
+    d, m = scene.data, scene.model
+    d.wall_px[RIGHT] = float(np.max(d.body_x + m.body_radius))
+    d.wall_py[TOP] = float(np.max(d.body_y + m.body_radius))
+    st.l0, st.h0 = box_dimensions(d)
+    seen: list[tuple[int, float, float, float]] = []
+    run_stage(
+        m, d, name="compaction", kind="isotropic", state=st, every=1,
+        on_record=lambda p, s: seen.append(
+            (s.phase, *_moving_wall_stresses(scene), jammed_share(m, d))),
+        confining_stress=SIGMA0, max_duration=6.0, checks=5, check_every=20,
+        wall_mass=scene.wall_mass, relaxation_time=0.01, stress_control_from=0.1,
+    )  # fmt: skip
+    width, height = box_dimensions(d)
+    return seen, st.reason, st.h0 / st.l0, height / width
+
+
+def test_an_impact_on_the_loose_lattice_does_not_start_stress_control(monkeypatch):
+    """Walls generated touching the lattice: the first step's impact lifts both moving
+    walls past 0.1 sigma0 while no grain has two loaded contacts. Without the jam test
+    stress control starts there, from the loose lattice, and the box distorts (h/l 1.87
+    -> 2.19 on this box; at full size S2 went to 2.86); with it phase 0 goes on until
+    half the grains carry load, and the packing ends in equilibrium nearer the start's
+    shape (2.00, as the box whose walls do not touch: 1.98)."""
+    seen, reason, start, end = _impact_compaction(monkeypatch, JAMMED_SHARE)
+    phase, r, t, share = seen[0]
+    assert phase == 0 and min(r, t) >= 0.1 and share == 0.0  # the impact, unloaded network
+    first = [x[0] for x in seen].index(1)
+    assert first > 100 and seen[first - 1][3] >= JAMMED_SHARE
+    assert reason == "equilibrium reached"
+    ungated, ungated_reason, start0, end0 = _impact_compaction(monkeypatch, 0.0)
+    assert [x[0] for x in ungated].index(1) == 1  # switched on the impact
+    assert start0 == start
+    assert abs(end / start - 1.0) < 0.6 * abs(end0 / start0 - 1.0), (start, end, end0)
+
+
+PENTAGONS = CONFIG.replace("shape: disk", "shape: polygon\n  sides: 5").replace(
+    "count: 120", "count: 60"
+)
+
+
+def test_jammed_share_counts_an_edge_to_edge_pair_once():
+    """Brute force: per grain the distinct bodies and walls it touches through a contact
+    with a positive normal impulse at any of its points. In a compacted pentagon packing
+    the solve loads an edge-to-edge pair at both points; one pair in three has its first
+    point's impulse zeroed and one in three its second, so that pairs loaded at one
+    point and at both are counted; each is one contact."""
+    assert PENTAGONS != CONFIG
+    scene = build_scene(parse_text(PENTAGONS, source="p.yaml"))
+    st = StageState()
+    start_stage(stage_model(scene.model, "isotropic", scene.wall_mass, 0), scene.data,
+                "isotropic", st, 0.0)  # fmt: skip
+    run_stage(
+        scene.model, scene.data, name="compaction", kind="isotropic", state=st,
+        every=10**9, on_record=lambda p, s: None, confining_stress=SIGMA0, max_duration=1.5,
+        wall_mass=scene.wall_mass, relaxation_time=0.01,
+    )  # fmt: skip
+    d, c = scene.data, scene.data.contacts
+    n = scene.model.n_bodies
+    second = np.flatnonzero(c.slot[: c.count] == 1)
+    d.contact_rn[second[0::3] - 1] = 0.0
+    d.contact_rn[second[1::3]] = 0.0
+    partners: list[set] = [set() for _ in range(n)]
+    pairs_one = pairs_two = 0
+    for k in range(c.count):
+        if c.slot[k] == 1:
+            continue
+        rn = [d.contact_rn[k]]
+        if k + 1 < c.count and c.slot[k + 1] == 1:
+            rn.append(d.contact_rn[k + 1])
+            loaded_points = sum(x > 0 for x in rn)
+            pairs_one += loaded_points == 1
+            pairs_two += loaded_points == 2
+        if max(rn) > 0:
+            i, j = int(c.i[k]), int(c.j[k])
+            partners[i].add(j)
+            if j >= 0:
+                partners[j].add(i)
+    assert pairs_one > 0 and pairs_two > 0  # both cases are exercised
+    expected = sum(len(p) >= 2 for p in partners) / n
+    assert expected > 0.5
+    assert jammed_share(scene.model, d) == pytest.approx(expected, abs=1e-15)
 
 
 FAST_SHEAR = """
