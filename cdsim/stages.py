@@ -202,28 +202,27 @@ def active_kinetic_energy(model: Model, data: Data) -> float:
 
 
 def jammed_share(model: Model, data: Data) -> float:
-    """Share of the grains with at least two force-carrying contacts (walls included).
+    """Share of the grains touching at least two bodies or walls through loaded contacts.
 
-    A contact is force-carrying when its normal impulse is positive; the two
-    points of an edge-to-edge contact (slots 0 and 1, consecutive rows) are one
-    contact, loaded when either point is. Rattlers and the grains of a loose
-    lattice have fewer than two; a jammed packing has most grains above
-    (about 0.9 for the study's samples at the end of compaction).
+    A contact point is loaded when its normal impulse is positive; a grain's
+    partners are the distinct bodies and walls it has a loaded point with, so
+    the two points of an edge-to-edge contact (or any other points of one
+    polygon pair) count once. Rattlers and the grains of a loose lattice have
+    fewer than two partners; a jammed packing has most grains above (0.79 for
+    S1 and 0.85 for S2 at the end of compaction).
     """
     c = data.contacts
     nc = c.count
-    if model.n_bodies == 0:
+    n = model.n_bodies
+    if n == 0:
         return 0.0
-    rn = data.contact_rn[:nc].copy()
-    second = np.flatnonzero(c.slot[:nc] == 1)
-    rn[second - 1] += rn[second]  # a pair is loaded when either of its points is
-    keep = (rn > 0.0) & (c.slot[:nc] == 0)
-    i = c.i[:nc][keep]
-    j = c.j[:nc][keep]
-    count = np.bincount(i, minlength=model.n_bodies) + np.bincount(
-        j[j >= 0], minlength=model.n_bodies
-    )
-    return float(np.count_nonzero(count >= 2)) / model.n_bodies
+    loaded = data.contact_rn[:nc] > 0.0
+    i = c.i[:nc][loaded].astype(np.int64)
+    j = c.j[:nc][loaded].astype(np.int64) + model.n_walls  # walls -1 - w -> n_walls - 1 - w
+    pair = np.unique(i * (n + model.n_walls) + j)  # each (grain, partner) once
+    i, j = pair // (n + model.n_walls), pair % (n + model.n_walls) - model.n_walls
+    count = np.bincount(i, minlength=n) + np.bincount(j[j >= 0], minlength=n)
+    return float(np.count_nonzero(count >= 2)) / n
 
 
 def set_box_forces(model: Model, data: Data, sigma0: float) -> None:

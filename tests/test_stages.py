@@ -302,8 +302,9 @@ PENTAGONS = CONFIG.replace("shape: disk", "shape: polygon\n  sides: 5").replace(
 
 
 def test_jammed_share_counts_an_edge_to_edge_pair_once():
-    """Brute force: per grain the distinct bodies and walls it touches through a contact
-    with a positive normal impulse at any of its points. In a compacted pentagon packing
+    """Brute force, written apart from the vectorised count: per grain the set of
+    bodies and walls it touches through a contact with a positive normal impulse at
+    any of its points. In a compacted pentagon packing
     the solve loads an edge-to-edge pair at both points; one pair in three has its first
     point's impulse zeroed and one in three its second, so that pairs loaded at one
     point and at both are counted; each is one contact."""
