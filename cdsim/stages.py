@@ -58,7 +58,7 @@ BOX_WALLS = ("left", "right", "bottom", "top")
 BOX_NORMALS = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0))
 QUASI_STATIC_LIMIT = 1e-3
 PHASE1_STRESS = 0.9  # isotropic default: stress control once both moving walls carry this x sigma0
-JAMMED_SHARE = 0.5  # isotropic: ... and this share of the grains has >= 2 loaded contacts
+JAMMED_SHARE = 0.5  # isotropic: ... and this share of the grains has >= 2 loaded partners
 
 
 @dataclass
