@@ -7,6 +7,11 @@
 # Without it the deepest penetration drifts to 0.12 <R> (S2), 0.54 <R> (S1) (BENCHMARKS.md).
 # gap_recovery_slop 1e-4 m (0.6 % of <R>): only the penetration beyond it is projected, so
 # the packing runs Moreau's law wherever the solve holds its penetrations below it.
+# Compaction: in phase 0 the right and top walls close in homothetically, the top one from
+# 1 m/s (strain_rate = 1 m/s over the box height, twice the auto rate, whose faster wall moves
+# 2 % of d_min a step); stress control (walls at sigma0) from 0.1 sigma0 on both moving walls
+# once half the grains carry load on two contacts. With the default switch (0.9 sigma0, auto
+# rate) S1 had not met its equilibrium test in 20 s (BENCHMARKS.md, eighth session).
 name: S2-disks
 seed: 1
 density: 2600.0
@@ -26,6 +31,8 @@ stages:
     kind: isotropic
     confining_stress: 1.0e4
     max_duration: 20.0
+    strain_rate: 0.139
+    stress_control_from: 0.1
     until: {kinetic_energy: 1.0e-6, stress_error: 0.01, checks: 10, check_every: 50}
   - name: shear
     kind: biaxial

@@ -4,6 +4,11 @@
 # inertia number matters, I = (de/dt) <d> sqrt(rho/p) ~ 4e-5 here (quasi-static).
 # gap_recovery_time 0.05 s: the penetrations left by each solve are projected out, as in
 # the study's configs (cdsim.projection), beyond a slop of 1e-4 m.
+# Compaction: in phase 0 the right and top walls close in homothetically, the top one from
+# 1 m/s (strain_rate = 1 m/s over the box height, twice the auto rate, whose faster wall moves
+# 2 % of d_min a step); stress control (walls at sigma0) from 0.1 sigma0 on both moving walls
+# once half the grains carry load on two contacts. With the default switch (0.9 sigma0, auto
+# rate) S1 had not met its equilibrium test in 20 s (BENCHMARKS.md, eighth session).
 name: S2-disks-small
 seed: 1
 density: 2600.0
@@ -23,6 +28,8 @@ stages:
     kind: isotropic
     confining_stress: 1.0e4
     max_duration: 5.0
+    strain_rate: 0.676
+    stress_control_from: 0.1
     until: {kinetic_energy: 1.0e-6, stress_error: 0.01, checks: 10, check_every: 50}
   - name: shear
     kind: biaxial
