@@ -110,6 +110,20 @@ q/p = (a + a_n + a_t)/2 (``prediction``). The branch-length anisotropy a_l
 (``al``) uses <l>(theta), the mean branch length |l| by normal direction, as
 a_n uses <fn>; ``prediction4`` = (a + a_l + a_n + a_t)/2.
 
+**The cross term** (``prediction_cross``). With the three fitted forms,
+coaxial, and a constant branch length l, the stress is exact to all orders in
+the anisotropies: sigma_ab = n_c l int_0^pi P(theta) (fn n_a n_b + ft t_a n_b)
+dtheta with P = (1 + a cos 2 theta)/pi, n = (cos, sin), t = (-sin, cos).
+The trace is n_c l <f> (1/pi) int (1 + a cos 2theta)(1 + a_n cos 2theta) =
+n_c l <f> (1 + a a_n / 2); the deviator sigma_11 - sigma_22 takes cos 2theta
+from n n and, from t n, t_1 n_1 - t_2 n_2 = -sin 2theta times
+ft = -<f> a_t sin 2theta, so (1/pi) int (1 + a cos 2theta)[(1 + a_n cos 2theta)
+cos 2theta + a_t sin^2 2theta] = (a + a_n + a_t)/2 (the cubic terms average to
+zero). Hence q/p = (a + a_n + a_t) / (2 + a a_n): the first-order
+``prediction`` drops the a a_n of the mean stress, which matters when both
+are large (pentagons: a 0.43, a_n 0.54 in the residual state, an 11 % larger
+p than first order).
+
 Coordination: z = 2 Nc / N with Nc the force-carrying grain-grain contacts
 (edge-edge counted once) and N the grains. Rattlers are removed *iteratively*:
 a grain with fewer than 2 force-carrying contacts (wall contacts included) is
@@ -602,7 +616,8 @@ def analyze_record(
     (see :func:`box`), phi, mean_diameter, n_grains; internal stress sxx, syy,
     sxy (symmetrised), s1, s2, p, q, q_over_p, theta_sigma; fabric and
     anisotropies (see :func:`anisotropies`), prediction = (a + an + at)/2,
-    prediction4 = (a + al + an + at)/2; z = 2 Nc/N, z_nr, n_rattlers,
+    prediction4 = (a + al + an + at)/2, prediction_cross = (a + an + at)/(2 + a an);
+    z = 2 Nc/N, z_nr, n_rattlers,
     n_contacts = Nc, n_wall_contacts, n_<kind> (force-carrying merged contacts
     of each kind), share_edge_edge, share_vertex_edge (among polygon-polygon
     contacts, NaN without them). Definitions: module docstring.
@@ -665,6 +680,7 @@ def analyze_record(
     out.update(an)
     out["prediction"] = 0.5 * (an["a"] + an["an"] + an["at"])
     out["prediction4"] = 0.5 * (an["a"] + an["al"] + an["an"] + an["at"])
+    out["prediction_cross"] = (an["a"] + an["an"] + an["at"]) / (2.0 + an["a"] * an["an"])
     return out
 
 
@@ -979,6 +995,7 @@ included, removed iteratively) |
 | f_mean | mean normal force <fn> of force-carrying grain-grain contacts (N) |
 | ft_mean_abs | mean \\|ft\\| of the same contacts (N) |
 | prediction4 | (a + al + an + at)/2 |
+| prediction_cross | (a + an + at)/(2 + a an): the fitted forms, not truncated (docstring) |
 
 H(n), H(t) are integrals over [0, pi) of the bin-mean forces times n n and n t, on 36 bins
 (5 degrees) by default; see the module docstring.

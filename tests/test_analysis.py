@@ -254,6 +254,26 @@ def test_stress_force_fabric_relation():
     assert angle_gap(res["theta_sigma"], th0) < 0.05
 
 
+def test_stress_force_fabric_relation_with_its_cross_term():
+    """Large anisotropies (a = a_n = 0.5, a_t = 0.2, constant branch length): the exact
+    q/p of the fitted forms is (a + a_n + a_t)/(2 + a a_n) = 1.2/2.25 = 0.533; the
+    first-order prediction (a + a_n + a_t)/2 = 0.6 is off by the a a_n of the mean
+    stress, ``prediction_cross`` is not."""
+    rng = np.random.default_rng(RNG_SEED)
+    a0, b, c = 0.5, 0.5, 0.2
+    th0 = PI / 3
+    th = sample_angles(rng, 200000, a0, th0)
+    fn = (1 + b * np.cos(2 * (th - th0))) * rng.exponential(1.0, th.size)
+    ft = -c * np.sin(2 * (th - th0)) + 0.05 * rng.standard_normal(th.size)
+    res = analyze_record(contact_table(th, fn, ft), disk_bodies(100), box_walls(0, 1, 0, 1))
+    for k, v in (("a", a0), ("an", b), ("at", c)):
+        assert res[k] == pytest.approx(v, abs=0.02)
+    exact = (a0 + b + c) / (2 + a0 * b)
+    assert res["q_over_p"] == pytest.approx(exact, abs=0.01)
+    assert res["prediction_cross"] == pytest.approx(res["q_over_p"], abs=0.015)
+    assert res["prediction"] - res["q_over_p"] > 0.05  # the first order misses it
+
+
 def test_rotation_rotates_principal_directions_only():
     rng = np.random.default_rng(RNG_SEED)
     th = sample_angles(rng, 5000, 0.3, 0.2)
