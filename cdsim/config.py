@@ -95,7 +95,7 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
                                    phase 1 (stress control) begins once
                                    both moving walls carry this x
                                    confining_stress (and half the grains
-                                   have two loaded contacts)
+                                   touch two bodies or walls with load)
                                  until: mapping, all keys optional       (defaults)
                                    kinetic_energy: > 0, kinetic energy   1e-6
                                      / (confining_stress x box area)

@@ -21,11 +21,12 @@ bottom (+y), top (-y).
   homothetic field with time constant ``relaxation_time``
   (:func:`relax_to_homothetic`). When both stresses reach
   ``stress_control_from`` x sigma0 (default PHASE1_STRESS = 0.9) and the packing
-  is jammed (at least JAMMED_SHARE of the grains have two or more force-carrying
-  contacts, :func:`jammed_share`: an impact of the walls on the loose lattice
-  can lift their stresses but loads no network), phase 1 (stress control): the
-  right and top walls carry forces sigma0 x (current side length) along their
-  normals, updated every step; in equilibrium the fixed walls react sigma0.
+  is jammed (at least JAMMED_SHARE of the grains touch two or more bodies or
+  walls through force-carrying contacts, :func:`jammed_share`: an impact of the
+  walls on the loose lattice can lift their stresses but loads no network),
+  phase 1 (stress control): the right and top walls carry forces sigma0 x
+  (current side length) along their normals, updated every step; in
+  equilibrium the fixed walls react sigma0.
   Equilibrium (documented criterion), tested every ``check_every`` steps of
   phase 1 and required on ``checks`` consecutive tests: kinetic energy of the
   non-rattler grains (those with at least two force-carrying contacts: a rattler
@@ -208,8 +209,8 @@ def jammed_share(model: Model, data: Data) -> float:
     partners are the distinct bodies and walls it has a loaded point with, so
     the two points of an edge-to-edge contact (or any other points of one
     polygon pair) count once. Rattlers and the grains of a loose lattice have
-    fewer than two partners; a jammed packing has most grains above (0.79 for
-    S1 and 0.85 for S2 at the end of compaction).
+    fewer than two partners; a jammed packing has most grains above (about 0.8
+    at the end of S1's and S2's compactions).
     """
     c = data.contacts
     nc = c.count
@@ -218,10 +219,13 @@ def jammed_share(model: Model, data: Data) -> float:
         return 0.0
     loaded = data.contact_rn[:nc] > 0.0
     i = c.i[:nc][loaded].astype(np.int64)
-    j = c.j[:nc][loaded].astype(np.int64) + model.n_walls  # walls -1 - w -> n_walls - 1 - w
-    pair = np.unique(i * (n + model.n_walls) + j)  # each (grain, partner) once
-    i, j = pair // (n + model.n_walls), pair % (n + model.n_walls) - model.n_walls
-    count = np.bincount(i, minlength=n) + np.bincount(j[j >= 0], minlength=n)
+    j = c.j[:nc][loaded].astype(np.int64)
+    body = j >= 0  # a pair of grains unordered: (min, max), whichever is i in the rows
+    a = np.where(body, np.minimum(i, j), i)
+    b = np.where(body, np.maximum(i, j), j) + model.n_walls  # wall -1 - w -> n_walls - 1 - w
+    key = np.unique(a * (n + model.n_walls) + b)  # each (grain, partner) once
+    a, b = key // (n + model.n_walls), key % (n + model.n_walls) - model.n_walls
+    count = np.bincount(a, minlength=n) + np.bincount(b[b >= 0], minlength=n)
     return float(np.count_nonzero(count >= 2)) / n
 
 

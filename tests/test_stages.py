@@ -296,6 +296,25 @@ def test_an_impact_on_the_loose_lattice_does_not_start_stress_control(monkeypatc
     assert abs(end / start - 1.0) < 0.6 * abs(end0 / start0 - 1.0), (start, end, end0)
 
 
+def test_jammed_share_counts_partners_not_rows():
+    """Rows written by hand: grain 0 touches grain 1 through two rows given in both
+    orders (1 partner), grain 2 touches grains 0 and 3 and the left wall (3 partners),
+    grain 4 touches grain 5 with no load and the bottom wall twice (1 partner): only
+    grains 0 (1 and 2) and 2 have two partners or more."""
+    scene, _, _ = _loose_box()
+    d = scene.data
+    c = d.contacts
+    rows = [(0, 1, 1.0), (1, 0, 2.0), (2, 0, 1.0), (2, 3, 1.0), (2, -1, 1.0),
+            (4, 5, 0.0), (4, -3, 1.0), (4, -3, 1.0)]  # fmt: skip
+    c.grow(len(rows))
+    d.contact_rn = np.zeros(c.capacity)
+    c.count = len(rows)
+    for k, (i, j, rn) in enumerate(rows):
+        c.i[k], c.j[k] = i, j
+        d.contact_rn[k] = rn
+    assert jammed_share(scene.model, d) == pytest.approx(2 / scene.model.n_bodies)
+
+
 PENTAGONS = CONFIG.replace("shape: disk", "shape: polygon\n  sides: 5").replace(
     "count: 120", "count: 60"
 )
