@@ -321,9 +321,8 @@ def make_figures(
         ax.plot(b["eq"], b["q_over_p"], color=col, label=f"{lab} $q/p$")
         ax.plot(b["eq"], b["prediction"], color=col, ls="--",
                 label=f"{lab} $(a + a_n + a_t)/2$")  # fmt: skip
-        if "prediction_cross" in b:  # a curves table passed in (curves_list) may lack it
-            ax.plot(b["eq"], b["prediction_cross"], color=col, ls=":", lw=1.0,
-                    label=f"{lab} $(a + a_n + a_t)/(2 + a a_n)$")  # fmt: skip
+        ax.plot(b["eq"], b["prediction_cross"], color=col, ls=":", lw=1.0,
+                label=f"{lab} $(a + a_n + a_t)/(2 + a a_n)$")  # fmt: skip
     ax.legend(fontsize=8)
     ax.set_title("Stress-force-fabric relation")
     fig.tight_layout()

@@ -210,7 +210,7 @@ def _moving_wall_stresses(scene) -> tuple[float, float]:
 def test_stress_control_begins_once_both_moving_walls_carry_the_set_stress(fraction):
     """Phase 0 drives the walls until both the right and top walls carry
     ``stress_control_from`` x sigma0 (their reactions after a step) and at least
-    JAMMED_SHARE of the grains have two loaded contacts; the next step is
+    JAMMED_SHARE of the grains touch two bodies or walls with load; the next step is
     stress-controlled. Every earlier step failed one of the three."""
     scene, _, st = _loose_box()
     seen: list[tuple[int, float, float, float]] = []
@@ -279,7 +279,7 @@ def _impact_compaction(monkeypatch, share: float):
 
 def test_an_impact_on_the_loose_lattice_does_not_start_stress_control(monkeypatch):
     """Walls generated touching the lattice: the first step's impact lifts both moving
-    walls past 0.1 sigma0 while no grain has two loaded contacts. Without the jam test
+    walls past 0.1 sigma0 while no grain touches two bodies with load. Without the jam test
     stress control starts there, from the loose lattice, and the box distorts (h/l 1.87
     -> 2.19 on this box; at full size S2 went to 2.86); with it phase 0 goes on until
     half the grains carry load, and the packing ends in equilibrium nearer the start's
@@ -290,7 +290,7 @@ def test_an_impact_on_the_loose_lattice_does_not_start_stress_control(monkeypatc
     first = [x[0] for x in seen].index(1)
     assert first > 100 and seen[first - 1][3] >= JAMMED_SHARE
     assert reason == "equilibrium reached"
-    ungated, ungated_reason, start0, end0 = _impact_compaction(monkeypatch, 0.0)
+    ungated, _, start0, end0 = _impact_compaction(monkeypatch, 0.0)
     assert [x[0] for x in ungated].index(1) == 1  # switched on the impact
     assert start0 == start
     assert abs(end / start - 1.0) < 0.6 * abs(end0 / start0 - 1.0), (start, end, end0)
@@ -323,10 +323,10 @@ PENTAGONS = CONFIG.replace("shape: disk", "shape: polygon\n  sides: 5").replace(
 def test_jammed_share_counts_an_edge_to_edge_pair_once():
     """Brute force, written apart from the vectorised count: per grain the set of
     bodies and walls it touches through a contact with a positive normal impulse at
-    any of its points. In a compacted pentagon packing
-    the solve loads an edge-to-edge pair at both points; one pair in three has its first
-    point's impulse zeroed and one in three its second, so that pairs loaded at one
-    point and at both are counted; each is one contact."""
+    any of its points. In a compacted pentagon packing the solve loads an edge-to-edge
+    pair at both points; one pair in three has its first point's impulse zeroed and one
+    in three its second, so that pairs loaded at one point and at both are counted; each
+    is one contact."""
     assert PENTAGONS != CONFIG
     scene = build_scene(parse_text(PENTAGONS, source="p.yaml"))
     st = StageState()
