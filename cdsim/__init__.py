@@ -1,15 +1,15 @@
 """cdsim: 2D Contact Dynamics (Moreau-Jean, NLGS) for granular media.
 
 Public entry points: :func:`read_run` (run files), :mod:`cdsim.config`
-(configs), :mod:`cdsim.model` and :mod:`cdsim.simulate` (the engine's Python API).
+(configs), :mod:`cdsim.engine.model` and :mod:`cdsim.engine.simulate` (the engine's Python API).
 """
 
 __version__ = "0.1.0"
 
 
-def read_run(path):  # noqa: ANN001, ANN201 - thin re-export, documented in cdsim.runfile
-    """Open a run file; see :func:`cdsim.runfile.read_run`."""
-    from .runfile import read_run as _read_run
+def read_run(path):  # noqa: ANN001, ANN201 - thin re-export, documented in cdsim.io.runfile
+    """Open a run file; see :func:`cdsim.io.runfile.read_run`."""
+    from cdsim.io.runfile import read_run as _read_run
 
     return _read_run(path)
 

@@ -43,7 +43,7 @@ from . import __version__  # noqa: E402
 
 
 def _load(config_path: str):  # noqa: ANN202
-    from .config import ConfigError, load_config
+    from cdsim.config import ConfigError, load_config
 
     try:
         return load_config(config_path)
@@ -69,8 +69,8 @@ def check(config: str) -> None:
     """Validate CONFIG.yaml without running it."""
     cfg = _load(config)
     if cfg.initial is not None:
-        from .config import ConfigError
-        from .initial import load_initial
+        from cdsim.config import ConfigError
+        from cdsim.protocol.initial import load_initial
 
         try:
             start = load_initial(cfg).provenance
@@ -154,9 +154,10 @@ def _run(config: str, out: str | None, resume: bool, force: bool, quiet: bool,
     if resume and not path.exists():
         click.echo(f"error: {path}: no run file to resume", err=True)
         sys.exit(2)
-    from .config import ConfigError
+    from cdsim.config import ConfigError
+    from cdsim.io.runfile import DiskFullError, RunFileError
+
     from .run import RunFailed, RunWriteError, run_complete, run_config
-    from .runfile import DiskFullError, RunFileError
 
     try:
         complete = resume and run_complete(cfg, path)  # then nothing is written
@@ -189,8 +190,8 @@ def _run(config: str, out: str | None, resume: bool, force: bool, quiet: bool,
 def _summary(path: Path, quiet: bool, strict: bool) -> None:
     """The closing summary of a run file on stderr (warnings even when quiet); with
     ``strict``, exit 1 when there is any warning."""
-    from .runfile import RunFileError, read_run
-    from .summary import print_summary
+    from cdsim.io.runfile import RunFileError, read_run
+    from cdsim.io.summary import print_summary
 
     try:
         with read_run(path) as r:
@@ -224,9 +225,9 @@ def analyze(runfile: str, out: str | None, force: bool) -> None:
 
     Refuses an output directory that holds files unless --force.
     """
-    from .analysis import analyze_run
-    from .runfile import RunFileError, read_run
-    from .summary import summary_lines
+    from cdsim.analysis import analyze_run
+    from cdsim.io.runfile import RunFileError, read_run
+    from cdsim.io.summary import summary_lines
 
     path = Path(runfile)
     outdir = Path(out) if out else path.with_name(f"{path.stem}-analysis")
@@ -264,8 +265,8 @@ def analyze(runfile: str, out: str | None, force: bool) -> None:
 def figures(runfiles: tuple[str, ...], out: str | None, fmt: str, dpi: float, xaxis: str,
             force: bool) -> None:  # fmt: skip
     """Draw the study's seven figures from one or more run files (overlaid)."""
-    from .figures import FiguresError, figure_paths, make_figures
-    from .runfile import RunFileError, read_run, usable_run
+    from cdsim.analysis.figures import FiguresError, figure_paths, make_figures
+    from cdsim.io.runfile import RunFileError, read_run, usable_run
 
     first = Path(runfiles[0])
     if out is not None:
@@ -306,8 +307,8 @@ def export(runfile: str, out: str | None, records: str | None, disk_segments: in
            force: bool) -> None:  # fmt: skip
     """Write RUN.h5 as VTK files for ParaView: grains, contacts and walls per record (.vtu)
     and one time series of each (.pvd)."""
-    from .export import DISK_SEGMENTS, ExportError, export_run, parse_records
-    from .runfile import RunFileError, read_run
+    from cdsim.analysis.vtk import DISK_SEGMENTS, ExportError, export_run, parse_records
+    from cdsim.io.runfile import RunFileError, read_run
 
     path = Path(runfile)
     outdir = Path(out) if out else path.with_name(f"{path.stem}-vtk")
@@ -395,7 +396,7 @@ def ensemble(sweepdir: str, eq_from: float | None) -> None:
 
 
 def _ensemble(outdir: Path, eq_from: float | None) -> None:
-    from .ensemble import RESIDUAL_EQ_FROM, EnsembleError, analyze_sweep
+    from cdsim.analysis.ensemble import RESIDUAL_EQ_FROM, EnsembleError, analyze_sweep
 
     try:
         written = analyze_sweep(outdir, eq_from=RESIDUAL_EQ_FROM if eq_from is None else eq_from,
@@ -422,8 +423,8 @@ def _ensemble(outdir: Path, eq_from: float | None) -> None:
 def movie(runfile: str, out: str | None, stage: str | None, every: int, fps: float, dpi: float,
           force: bool) -> None:  # fmt: skip
     """Animate the force network of RUN.h5 over a stage (GIF, or MP4 with ffmpeg)."""
-    from .movie import MovieError, make_movie, movie_records
-    from .runfile import RunFileError, read_run
+    from cdsim.analysis.movie import MovieError, make_movie, movie_records
+    from cdsim.io.runfile import RunFileError, read_run
 
     path = Path(runfile)
     try:

@@ -38,14 +38,22 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, jit
-from .config import Config, config_hash
-from .contacts import KIND_NAMES
-from .generate import generate_sample
-from .model import WALL_FIXED, WALL_FORCE, WALL_VELOCITY, Data, Model, make_data, make_model
-from .shapes import SHAPE_NAMES, body_area
-from .simulate import contact_forces
-from .stages import (
+from cdsim.config import Config, config_hash
+from cdsim.engine import jit
+from cdsim.engine.contacts import KIND_NAMES
+from cdsim.engine.model import (
+    WALL_FIXED,
+    WALL_FORCE,
+    WALL_VELOCITY,
+    Data,
+    Model,
+    make_data,
+    make_model,
+)
+from cdsim.engine.shapes import SHAPE_NAMES, body_area
+from cdsim.engine.simulate import contact_forces
+from cdsim.protocol.generate import generate_sample
+from cdsim.protocol.stages import (
     BOX_NORMALS,
     BOX_WALLS,
     Progress,
@@ -54,6 +62,8 @@ from .stages import (
     stage_model,
     start_stage,
 )
+
+from . import __version__
 
 UNITS = {
     "time": "s", "x": "m", "y": "m", "angle": "rad", "vx": "m/s", "vy": "m/s",
@@ -82,7 +92,7 @@ class Scene:
 
 def _initial_scene(config: Config, common: dict) -> Scene:
     """The scene of a config with ``initial:``: the source's grains, the record's state."""
-    from .initial import load_initial
+    from cdsim.protocol.initial import load_initial
 
     start = load_initial(config)
     model = make_model(shape=start.body_shape, sides=start.body_sides,
@@ -268,7 +278,7 @@ def step_row(p: Progress, stage_index: int, checks: dict | None = None) -> dict:
 
 
 class StepChecks:
-    """What every step since the previous record did, for the run's summary (cdsim.summary).
+    """What every step since the previous record did, for the run's summary (cdsim.io.summary).
 
     :meth:`see` is called after each step (once per step: a second call for the same
     step is ignored); :meth:`row` gives the record's steps columns ``interval_steps``
@@ -349,7 +359,7 @@ class RunWriteError(Exception):
 
 def _write_failure(out: Path, k: int, exc: BaseException) -> RunWriteError:
     """A one-line RunWriteError from an h5py/OS error (their messages span lines)."""
-    from .runfile import is_space_error, resume_space_needed
+    from cdsim.io.runfile import is_space_error, resume_space_needed
 
     text = " ".join(str(exc).split())
     m = re.search(r"errno = (\d+)", text)
@@ -497,7 +507,7 @@ def _through_walls(model: Model, data: Data, written: int, where: str) -> RunFai
 
 def _box_is_sound(data: Data) -> bool:
     """The box's width and height are finite and > 0."""
-    from .stages import box_dimensions
+    from cdsim.protocol.stages import box_dimensions
 
     width, height = box_dimensions(data)
     return math.isfinite(width) and math.isfinite(height) and width > 0.0 and height > 0.0
@@ -505,7 +515,7 @@ def _box_is_sound(data: Data) -> bool:
 
 def _collapse(model: Model, data: Data, si: int, kind: str, written: int, where: str) -> RunFailed:
     """The RunFailed of a box that lost its shape (the walls crossed or left)."""
-    from .stages import box_dimensions
+    from cdsim.protocol.stages import box_dimensions
 
     width, height = box_dimensions(data)
     keys = f"stages[{si}].confining_stress, sample.wall_mass, solver.dt"
@@ -628,7 +638,7 @@ def kernels_cold(model: Model) -> bool:
     """
     from numba.core.dispatcher import Dispatcher
 
-    from . import collide, collide_polygon, simulate
+    from cdsim.engine import collide, collide_polygon, simulate
 
     probe = collide_polygon.polygon_polygon if (model.body_shape == 1).any() else collide.disk_disk
     for kernel in (probe, simulate._advance):
@@ -648,7 +658,7 @@ def kernels_cold(model: Model) -> bool:
 def run_complete(config: Config, out: str | Path) -> bool:
     """Whether ``out`` is a run of ``config`` whose last stage is done: a ``--resume``
     of it has nothing to do and writes nothing."""
-    from .runfile import read_run
+    from cdsim.io.runfile import read_run
 
     with read_run(out) as run:
         if run.attrs.get("config_hash") != config_hash(config) or len(run) == 0:
@@ -691,7 +701,7 @@ def _run_config(
     stop_after: Callable[[Progress], bool] | None,
     intr: _Interrupt,
 ) -> Path:
-    from .runfile import RunFileError, RunWriter, clear_stale_lock, read_run
+    from cdsim.io.runfile import RunFileError, RunWriter, clear_stale_lock, read_run
 
     def stopped_before(what: str) -> RunInterrupted:
         return RunInterrupted(f"interrupted ({intr.name}) {what}", out, data.step, intr.signum)
@@ -748,7 +758,7 @@ def _run_config(
                 model.body_shape, model.body_sides, model.body_radius))),
         }  # fmt: skip
         if scene.initial is not None:  # the source's bytes hashed once, when the run begins
-            from .initial import file_sha256
+            from cdsim.protocol.initial import file_sha256
 
             meta["initial"] = {**scene.initial, "sha256": file_sha256(config.initial_path)}
         writer = RunWriter.create(out, config_text=config.text, config_hash=chash, meta=meta,

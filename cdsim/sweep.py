@@ -65,7 +65,7 @@ from typing import Any
 
 import yaml
 
-from .config import ConfigError, load_yaml, parse_config
+from cdsim.config import ConfigError, load_yaml, parse_config
 
 SWEEP_KEYS = ("base", "name", "set", "grid", "settings", "replicas")
 REPLICA_KEYS = ("count", "seeds", "perturb")
@@ -345,7 +345,7 @@ def _members(sweep: Sweep) -> list[Member]:
 
 # --- files -------------------------------------------------------------------------
 def _atomic_text(path: Path, text: str) -> None:
-    from .analysis import atomic_write
+    from cdsim.analysis import atomic_write
 
     atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
 

@@ -3,7 +3,7 @@
 # sigma0 = 1e4 Pa (N/m, unit thickness), density 2600 kg/m^3: with rigid grains only the
 # inertia number matters, I = (de/dt) <d> sqrt(rho/p) ~ 4e-5 here (quasi-static).
 # gap_recovery_time 0.05 s: each step the penetrations left by the solve lose dt/T of
-# themselves by moving the grains (cdsim.projection; velocities and forces untouched).
+# themselves by moving the grains (cdsim.engine.projection; velocities and forces untouched).
 # Without it the deepest penetration drifts to 0.12 <R> (S2), 0.54 <R> (S1) (BENCHMARKS.md,
 # "Penetration drift and the position projection").
 # gap_recovery_slop 1e-4 m (0.6 % of <R>): only the penetration beyond it is projected, so

@@ -6,7 +6,7 @@ Per shape (disks, pentagons) the base config ``configs/accuracy/<shape>s.yaml`` 
 protocol of ``configs/small/*.yaml``: the study's three size classes, mu 0.4 / 0, no
 gravity, sigma0 = 1e4 Pa, top wall at 1 cm/s, lateral walls at sigma0 x height) is
 built with :func:`cdsim.run.build_scene` and compacted ONCE with the config's solver
-(isotropic stage, :func:`cdsim.stages.run_stage`). The compacted ``Data`` is deep-copied
+(isotropic stage, :func:`cdsim.protocol.stages.run_stage`). The compacted ``Data`` is deep-copied
 as the common start of every variant: each variant is the biaxial stage, to the same
 shear strain eq, run from that copy with a model that differs only in ``dt``,
 ``tolerance`` and ``max_iterations`` (``dataclasses.replace``). The stored impulses
@@ -96,8 +96,8 @@ import pandas as pd
 
 from cdsim.analysis import TableRun, curves
 from cdsim.config import Config, load_yaml, parse_config
+from cdsim.protocol.stages import StageState, run_stage, stage_model, start_stage
 from cdsim.run import body_table, build_scene, contact_table, step_row, wall_table
-from cdsim.stages import StageState, run_stage, stage_model, start_stage
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = {"disk": ROOT / "configs/accuracy/disks.yaml",
@@ -180,7 +180,7 @@ class Start:
     """The compacted state every variant starts from."""
 
     scene: object  # cdsim.run.Scene (model with the compaction's solver)
-    data: object  # cdsim.model.Data after the compaction (never stepped again)
+    data: object  # cdsim.engine.model.Data after the compaction (never stepped again)
     tables: tuple  # contact, body, wall tables of that state
     row: dict  # its steps row
     info: dict  # compaction outcome

@@ -4,7 +4,7 @@ The study's compaction (configs/pentagons.yaml and configs/disks.yaml, same solv
 stage settings) of an N-grain sample, run once per `--relaxation-times` value from the
 same generated lattice: 0 leaves the grains to the walls (the moving walls heat the loose
 lattice into a granular gas), 0.01 s is the default drag toward the box's homothetic
-field (`cdsim.stages.relax_to_homothetic`). For each run: wall time, the step where
+field (`cdsim.protocol.stages.relax_to_homothetic`). For each run: wall time, the step where
 stress control (phase 1) began, how the stage ended (equilibrium or max_duration) and
 when, the mean and largest NLGS sweeps per step in each phase, and the packing at the
 end: solid fraction, aspect ratio, q/p and the largest relative gap of a wall stress to
@@ -37,9 +37,8 @@ from pathlib import Path
 import numpy as np
 
 from cdsim.config import parse_text
-from cdsim.run import build_scene
-from cdsim.simulate import kinetic_energy
-from cdsim.stages import (
+from cdsim.engine.simulate import kinetic_energy
+from cdsim.protocol.stages import (
     PHASE1_STRESS,
     StageState,
     auto_strain_rate,
@@ -50,6 +49,7 @@ from cdsim.stages import (
     wall_loads,
     wall_stresses,
 )
+from cdsim.run import build_scene
 
 SIGMA0 = 1.0e4
 TRACE_COLUMNS = (

@@ -40,10 +40,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cdsim.generate import generate_sample
-from cdsim.model import make_data, make_model
-from cdsim.simulate import step
-from cdsim.stages import (
+from cdsim.engine.model import make_data, make_model
+from cdsim.engine.simulate import step
+from cdsim.protocol.generate import generate_sample
+from cdsim.protocol.stages import (
     BOX_NORMALS,
     BOX_WALLS,
     StageState,

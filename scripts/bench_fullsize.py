@@ -23,11 +23,12 @@ import time
 
 import numpy as np
 
-from cdsim import read_run, simulate
+from cdsim import read_run
 from cdsim.config import load_config
+from cdsim.engine import simulate
+from cdsim.engine.simulate import step
+from cdsim.protocol.stages import box_dimensions, set_box_forces, stage_model, start_stage
 from cdsim.run import build_scene, restore_state
-from cdsim.simulate import step
-from cdsim.stages import box_dimensions, set_box_forces, stage_model, start_stage
 
 
 def main() -> None:

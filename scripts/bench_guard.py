@@ -4,7 +4,7 @@ The guard (cdsim.run.state_is_finite) is one numba pass over the grains and wall
 summing positions, velocities and kinetic energy terms, called after every step. This
 script runs the same --steps steps of the isotropic compaction of a config (default
 configs/small/disks.yaml, 400 disks) again and again from one saved state, through
-cdsim.stages.run_stage, alternately with a stop_requested that calls the guard and
+cdsim.protocol.stages.run_stage, alternately with a stop_requested that calls the guard and
 with one that does not (ABBA order). The engine is deterministic and the guard changes
 nothing, so both do exactly the same work; alternating them gives both the same
 machine load. ``--control`` replaces the guard by a function that does nothing: the
@@ -28,8 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from cdsim.config import load_config
+from cdsim.protocol.stages import StageState, run_stage, stage_model, start_stage
 from cdsim.run import build_scene, state_is_finite
-from cdsim.stages import StageState, run_stage, stage_model, start_stage
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,9 +1,9 @@
-"""What the compilation flags of cdsim.jit cost: today's flags against fast-math.
+"""What the compilation flags of cdsim.engine.jit cost: today's flags against fast-math.
 
 Runs one config as a whole `cdsim run` process per setting, the two settings in turn
 (A B A B ...) so that their ratio is measured under the same machine load, each with a
 NUMBA_CACHE_DIR of its own warmed by one untimed run first (so no compilation is timed;
-the ~1.5 s start-up is). The fast-math variant is cdsim.jit's CDSIM_JIT_FASTMATH=1.
+the ~1.5 s start-up is). The fast-math variant is cdsim.engine.jit's CDSIM_JIT_FASTMATH=1.
 
     python scripts/bench_jit_flags.py                      # both small variants, cut
     python scripts/bench_jit_flags.py --repeats 7 --duration 2.0

@@ -28,10 +28,10 @@ from pathlib import Path
 import numpy as np
 from bench_engine import build
 
-from cdsim import simulate, solver
 from cdsim.config import parse_text
+from cdsim.engine import simulate, solver
+from cdsim.protocol.stages import StageState, set_box_forces, stage_model, start_stage
 from cdsim.run import run_config
-from cdsim.stages import StageState, set_box_forces, stage_model, start_stage
 
 
 def median_time(fn, repeat: int = 7) -> float:

@@ -1,4 +1,4 @@
-"""ns per contact update of the NLGS sweeps: the shared point updates of cdsim.solver
+"""ns per contact update of the NLGS sweeps: the shared point updates of cdsim.engine.solver
 against the kernels they replaced, interleaved on the same prepared problems.
 
 Problems: the LMGC90 anchor scene of scripts/bench_engine.py (`--n` grains, disks and
@@ -15,11 +15,11 @@ new sweep, the median over the rounds of the ratio new / baseline, and how far t
 impulses differ after the sweeps (max |r_new - r_old| / max |r_old|; "equal" when bit
 for bit). The compaction takes a few minutes on a loaded machine.
 
-BASELINE (the section so named below): the sweep kernels of cdsim/solver.py before the
+BASELINE (the section so named below): the sweep kernels of cdsim/engine/solver.py before the
 point updates were shared (commit c568cf7), copied verbatim (docstrings shortened):
 nlgs_disks (one part, no polygon: what a disk scene ran), nlgs_flat (one part with
 polygons) and nlgs (two parts) with the _sweep_segments, _nlgs_serial and factor_blocks
-they call; the helpers they call that did not change are imported from cdsim.solver.
+they call; the helpers they call that did not change are imported from cdsim.engine.solver.
 NEW: solver.nlgs_one_part (one part, disks and polygons) and solver.nlgs (two parts).
 
     python scripts/bench_sweep.py                    # 1000 disks, 1000 pentagons
@@ -38,8 +38,8 @@ import time
 import numpy as np
 from bench_engine import build
 
-from cdsim import jit, simulate, solver
-from cdsim.solver import (
+from cdsim.engine import jit, simulate, solver
+from cdsim.engine.solver import (
     _keep_impulses,
     _max_norm_terms,
     _norm_value,
@@ -48,10 +48,10 @@ from cdsim.solver import (
     local_solve,
     local_solve_factored,
 )
-from cdsim.stages import StageState, set_box_forces, stage_model, start_stage
+from cdsim.protocol.stages import StageState, set_box_forces, stage_model, start_stage
 
 # ==========================================================================================
-# BASELINE: cdsim/solver.py's sweep kernels at commit c568cf7, verbatim. Not used by cdsim.
+# BASELINE: cdsim/engine/solver.py's sweep kernels at commit c568cf7, verbatim. Not used by cdsim.
 # ==========================================================================================
 
 

@@ -10,7 +10,7 @@
 2. The same two kernels with the serial points left out (so the parts alone,
    synchronised twice a sweep as in the solver).
 3. A synthetic loop of N independent latency-bound updates per thread
-   between two barriers per round (cdsim.sync.barrier), against one thread
+   between two barriers per round (cdsim.engine.sync.barrier), against one thread
    doing both halves: what the barrier costs at each size of part.
 
     python scripts/bench_threads.py                  # from the project root
@@ -33,7 +33,7 @@ from numba import njit, prange
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_skip import dense_state  # noqa: E402
 
-from cdsim import simulate, solver, sync  # noqa: E402
+from cdsim.engine import simulate, solver, sync  # noqa: E402
 
 
 def _args(model, d, bounds):

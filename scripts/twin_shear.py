@@ -48,8 +48,8 @@ import numpy as np
 
 from cdsim import read_run
 from cdsim.config import load_config
+from cdsim.protocol.stages import StageState, run_stage, stage_model, start_stage
 from cdsim.run import build_scene, restore_state
-from cdsim.stages import StageState, run_stage, stage_model, start_stage
 
 RESIDUAL_FRACTION = 1.0 / 3.0  # the residual state: the last third of the eq range
 

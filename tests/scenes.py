@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cdsim.model import WALL_FORCE, make_data, make_model
+from cdsim.engine.model import WALL_FORCE, make_data, make_model
 
 
 def disk_column(n=10, d=0.025, mu=0.4, dt=1e-3, tol=1e-6, relaxation=1.0):

@@ -10,7 +10,7 @@ whether it is *closed* (no gravity, no moving or force-driven wall: no external 
    end of the step, and every body against every wall, the end-of-step penetration ``p+``
    is measured independently of the engine's narrow phase (disks: centre distance;
    polygons: separating axes, i.e. the minimum translation distance; walls: deepest
-   vertex or disk surface). The engine's documented bound (:mod:`cdsim.solver`): a pair
+   vertex or disk surface). The engine's documented bound (:mod:`cdsim.engine.solver`): a pair
    approaching at relative speed ``u`` may end a step penetrated by at most
    ``(1 - theta) h u`` beyond what it already had, so it is required that::
 
@@ -31,7 +31,7 @@ whether it is *closed* (no gravity, no moving or force-driven wall: no external 
    ``max(0, -(u_n+ + max(0, g_m) / (theta h)))`` of the Signorini condition that the NLGS
    left at the step's contact points (recomputed here from the end-of-step velocities);
    it is zero for an exact solve and scales with ``model.tolerance``; with the position
-   projection (:mod:`cdsim.projection`) ``s`` also holds :func:`projection_trade`,
+   projection (:mod:`cdsim.engine.projection`) ``s`` also holds :func:`projection_trade`,
    ``TRADE f p_max``, what one step's projection may push into a point. ``e = ROUND_OFF x
    (largest coordinate + smallest radius)`` is round-off. With an exact solve the bound
    is the documented one; a pair missing from the contact set, a wrong normal or gap or
@@ -70,9 +70,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cdsim.contacts import KIND_NAMES
-from cdsim.model import WALL_FIXED, WALL_FORCE, WALL_VELOCITY, Data, Model, make_data, make_model
-from cdsim.simulate import kinetic_energy, step
+from cdsim.engine.contacts import KIND_NAMES
+from cdsim.engine.model import (
+    WALL_FIXED,
+    WALL_FORCE,
+    WALL_VELOCITY,
+    Data,
+    Model,
+    make_data,
+    make_model,
+)
+from cdsim.engine.simulate import kinetic_energy, step
 
 ENERGY_RTOL = 1e-12  # x E_0: round-off of a kinetic-energy sum
 ROUND_OFF = 1e-12  # x (largest coordinate + smallest radius): round-off of a penetration

@@ -1,4 +1,4 @@
-"""Narrow phase for regular polygons (cdsim.collide_polygon) against a brute-force oracle."""
+"""Narrow phase for regular polygons (cdsim.engine.collide_polygon) against a brute-force oracle."""
 
 from __future__ import annotations
 
@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from cdsim.collide_polygon import (
+from cdsim.engine.collide_polygon import (
     EDGE,
     PARALLEL_TOL,
     polygon_disk,
     polygon_polygon,
     polygon_wall,
 )
-from cdsim.contacts import (
+from cdsim.engine.contacts import (
     KIND_EDGE_EDGE,
     KIND_POLYGON_DISK,
     KIND_POLYGON_WALL,
@@ -22,7 +22,7 @@ from cdsim.contacts import (
     ContactBuffer,
     contact_keys,
 )
-from cdsim.shapes import polygon_inradius, polygon_vertices_py
+from cdsim.engine.shapes import polygon_inradius, polygon_vertices_py
 
 # ----------------------------------------------------------------------------- oracle
 
@@ -773,7 +773,7 @@ def test_bad_sides_raise():
 def test_polygon_frames_are_the_polygons_vertices_and_outward_edge_normals():
     """Row b: vertices at R from the centre, unit normals with m_k.(v - c) = apothem on
     both ends of edge k, consecutive vertices 2 pi / n apart, vertex 0 at the angle."""
-    from cdsim.collide_polygon import MAX_SIDES, polygon_frames
+    from cdsim.engine.collide_polygon import MAX_SIDES, polygon_frames
 
     rng = np.random.default_rng(3)
     n = 40

@@ -33,7 +33,7 @@ from cdsim.config import (
     parse_config,
     parse_text,
 )
-from cdsim.stages import PHASE1_STRESS
+from cdsim.protocol.stages import PHASE1_STRESS
 
 ROOT = Path(__file__).resolve().parents[1]
 

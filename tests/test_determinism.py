@@ -1,9 +1,9 @@
-"""Results independent of how the kernels were compiled (cdsim.jit).
+"""Results independent of how the kernels were compiled (cdsim.engine.jit).
 
 The same config and seed must give the same bits whether numba compiles the kernels
 afresh (a new machine, a new cdsim version, an emptied cache) or loads them from its
 cache. Under fast-math flags the two differed (a 100-pentagon compaction from record
-14 on); cdsim.jit names the flags that make them agree.
+14 on); cdsim.engine.jit names the flags that make them agree.
 """
 
 from __future__ import annotations

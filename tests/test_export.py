@@ -18,15 +18,15 @@ from click.testing import CliRunner
 
 from cdsim import read_run
 from cdsim.analysis import KIND_NAMES
-from cdsim.cli import main
-from cdsim.config import load_config
-from cdsim.export import (
+from cdsim.analysis.vtk import (
     DISK_SEGMENTS,
     ExportError,
     clip_line,
     export_run,
     parse_records,
 )
+from cdsim.cli import main
+from cdsim.config import load_config
 from cdsim.run import run_config
 
 MU = 0.3

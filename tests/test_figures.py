@@ -12,9 +12,9 @@ import pandas as pd
 import pytest
 from matplotlib.collections import EllipseCollection, LineCollection, PolyCollection
 
-from cdsim import figures as figmod
 from cdsim.analysis import TableRun, curves
-from cdsim.figures import (
+from cdsim.analysis import figures as figmod
+from cdsim.analysis.figures import (
     FIGURE_FILES,
     FIGURE_NAMES,
     FiguresError,

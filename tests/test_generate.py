@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cdsim import partition
-from cdsim.generate import class_counts, generate_sample, max_loose_fraction
+from cdsim.engine import partition
+from cdsim.protocol.generate import class_counts, generate_sample, max_loose_fraction
 
 CLASSES = dict(diameters=[0.025, 0.0375, 0.05], fractions=[0.5, 0.34, 0.16])
 

@@ -29,7 +29,7 @@ from click.testing import CliRunner
 
 from cdsim import read_run
 from cdsim.cli import main
-from cdsim.runfile import RunFileError, resume_space_needed
+from cdsim.io.runfile import RunFileError, resume_space_needed
 
 HERE = Path(__file__).resolve().parent
 CDSIM = Path(sys.executable).with_name("cdsim")
@@ -285,7 +285,7 @@ def test_a_run_file_that_appears_during_the_start_is_exit_2_as_in_the_pre_check(
     column, tmp_path, monkeypatch
 ):
     """Two runs racing to one file: the loser is told "exists" with the pre-check's status."""
-    import cdsim.runfile as runfile
+    import cdsim.io.runfile as runfile
 
     cfg, ref = column
     out = tmp_path / "raced.h5"

@@ -1,4 +1,4 @@
-"""Runs that start from a record of another run (config key ``initial``, cdsim.initial)."""
+"""Runs that start from a record of another run (config key ``initial``, cdsim.protocol.initial)."""
 
 from __future__ import annotations
 
@@ -100,7 +100,7 @@ def test_the_run_file_records_where_it_started(runs):
 
 def test_perturbed_twins_move_each_grain_by_eps_d_and_differ_by_seed(runs, tmp_path):
     """perturb: EPS moves grain i by EPS d_i (seeded), and twins of other seeds differ."""
-    from cdsim.initial import load_initial
+    from cdsim.protocol.initial import load_initial
 
     with read_run(runs / "a.h5") as a:
         ref = a.state(len(a) - 1)
@@ -120,7 +120,7 @@ def test_perturbed_twins_move_each_grain_by_eps_d_and_differ_by_seed(runs, tmp_p
 
 
 def test_a_record_chosen_by_index_or_stage_name(runs):
-    from cdsim.initial import load_initial
+    from cdsim.protocol.initial import load_initial
 
     b = yaml.safe_load((runs / "b.yaml").read_text())
     with read_run(runs / "both.h5") as both:
@@ -143,7 +143,7 @@ def test_a_record_chosen_by_index_or_stage_name(runs):
     ],
 )
 def test_a_bad_initial_is_named(runs, initial, key, words):
-    from cdsim.initial import load_initial
+    from cdsim.protocol.initial import load_initial
 
     b = yaml.safe_load((runs / "b.yaml").read_text())
     b["initial"] = initial
@@ -163,7 +163,7 @@ def test_initial_excludes_sample_and_walls():
 
 
 def test_a_run_of_explicit_bodies_cannot_be_started_from(tmp_path):
-    from cdsim.initial import load_initial
+    from cdsim.protocol.initial import load_initial
 
     free = yaml.safe_load(BOTH)
     del free["sample"]

@@ -11,9 +11,9 @@ from click.testing import CliRunner
 from PIL import Image
 
 from cdsim import read_run
+from cdsim.analysis.movie import MovieError, make_movie, movie_records
 from cdsim.cli import main
 from cdsim.config import load_config
-from cdsim.movie import MovieError, make_movie, movie_records
 from cdsim.run import run_config
 
 TINY = """\

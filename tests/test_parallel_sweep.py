@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from scenes import disk_box
 
-from cdsim import simulate, solver, sync
-from cdsim.model import WALL_FORCE, make_data, make_model
-from cdsim.simulate import PARALLEL_MIN_POINTS, step
+from cdsim.engine import simulate, solver, sync
+from cdsim.engine.model import WALL_FORCE, make_data, make_model
+from cdsim.engine.simulate import PARALLEL_MIN_POINTS, step
 
 
 def _dense_box(side=30, seed=4, top_force=0.0):

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from scenes import disk_box
 
-from cdsim import partition
-from cdsim.collide import disk_disk
-from cdsim.contacts import ContactBuffer
-from cdsim.simulate import detect, effective_alert, predict, step
+from cdsim.engine import partition
+from cdsim.engine.collide import disk_disk
+from cdsim.engine.contacts import ContactBuffer
+from cdsim.engine.simulate import detect, effective_alert, predict, step
 
 
 @pytest.mark.parametrize(

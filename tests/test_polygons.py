@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from cdsim import partition
-from cdsim.collide_polygon import polygon_polygon
-from cdsim.contacts import KIND_EDGE_EDGE, KIND_POLYGON_WALL, ContactBuffer
-from cdsim.model import make_data, make_model
-from cdsim.shapes import polygon_inertia
-from cdsim.simulate import contact_forces, step
+from cdsim.engine import partition
+from cdsim.engine.collide_polygon import polygon_polygon
+from cdsim.engine.contacts import KIND_EDGE_EDGE, KIND_POLYGON_WALL, ContactBuffer
+from cdsim.engine.model import make_data, make_model
+from cdsim.engine.shapes import polygon_inertia
+from cdsim.engine.simulate import contact_forces, step
 
 G = 9.81
 

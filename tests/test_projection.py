@@ -1,4 +1,4 @@
-"""cdsim.projection (solver.gap_recovery "position"): penetrations pushed out by moving
+"""cdsim.engine.projection (solver.gap_recovery "position"): penetrations pushed out by moving
 positions, with the velocities, the contact forces and the kinetic energy untouched."""
 
 from __future__ import annotations
@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cdsim.model import WALL_FORCE, make_data, make_model
-from cdsim.projection import PROJECTION_SOFTNESS, projected_displacements
-from cdsim.shapes import SHAPE_DISK, SHAPE_POLYGON
-from cdsim.simulate import contact_forces, detect, kinetic_energy, prepare, step
+from cdsim.engine.model import WALL_FORCE, make_data, make_model
+from cdsim.engine.projection import PROJECTION_SOFTNESS, projected_displacements
+from cdsim.engine.shapes import SHAPE_DISK, SHAPE_POLYGON
+from cdsim.engine.simulate import contact_forces, detect, kinetic_energy, prepare, step
 
 D = 0.025  # m
 R = D / 2

@@ -31,8 +31,8 @@ import pytest
 
 from cdsim import read_run
 from cdsim.config import load_config
+from cdsim.io.runfile import RunFileError
 from cdsim.run import RunInterrupted, run_config
-from cdsim.runfile import RunFileError
 
 CDSIM = Path(sys.executable).with_name("cdsim")
 TIMEOUT = 90  # s: bound on any one subprocess (a whole tiny run takes a few seconds)
@@ -429,7 +429,7 @@ def test_a_signal_during_start_up_ends_cleanly_and_says_nothing_was_written(tiny
 
 def _inject_after_step(monkeypatch, at_step: int, spoil) -> None:  # noqa: ANN001
     """Make the engine's step call spoil(data) right after step number at_step."""
-    import cdsim.stages as stages
+    import cdsim.protocol.stages as stages
 
     real = stages.step
 

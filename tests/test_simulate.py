@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from scenes import disk_box, disk_column, piston_box
 
-from cdsim import simulate
-from cdsim.contacts import KIND_DISK_DISK
-from cdsim.model import make_data, make_model
-from cdsim.simulate import contact_forces, kinetic_energy, step
+from cdsim.engine import simulate
+from cdsim.engine.contacts import KIND_DISK_DISK
+from cdsim.engine.model import make_data, make_model
+from cdsim.engine.simulate import contact_forces, kinetic_energy, step
 
 
 def run(model, data, n):

@@ -10,7 +10,7 @@ import functools
 import numpy as np
 import pytest
 
-from cdsim.solver import factor_blocks, local_solve, local_solve_factored
+from cdsim.engine.solver import factor_blocks, local_solve, local_solve_factored
 
 
 def _random_block(rng, coupling):
@@ -109,8 +109,8 @@ def _stepped_box(n, seed, polygons, steps, force=400.0, speed=0.5):
     in a box whose top wall is pushed by `force` (N), stepped `steps` times (mu 0.4
     between grains, 0.3 on the walls), then one step predicted, detected and given its
     free velocities."""
-    from cdsim import simulate
-    from cdsim.model import WALL_FORCE, make_data, make_model
+    from cdsim.engine import simulate
+    from cdsim.engine.model import WALL_FORCE, make_data, make_model
 
     rng = np.random.default_rng(seed)
     side = int(np.ceil(np.sqrt(n)))
@@ -142,7 +142,7 @@ def _stepped_box(n, seed, polygons, steps, force=400.0, speed=0.5):
 def _box(n, seed, mu_grain, mu_wall, polygons, steps, threads=1):
     """(model, data) of :func:`_stepped_box` with these frictions and solver.threads,
     prepared for the sweeps (a copy: the cached state is never written)."""
-    from cdsim import simulate
+    from cdsim.engine import simulate
 
     model, data = _stepped_box(n, seed, polygons, steps)
     model = dataclasses.replace(model, mu_grain=mu_grain, mu_wall=mu_wall, threads=threads)
@@ -230,7 +230,7 @@ def _dense_gauss_seidel(model, d, slots, sweeps, relax):
 def _run_kernel(model, d, two_parts, sweeps, relax, coupled=None, norm=0):
     """The engine's sweep for the layout of d: (rn, rt, body velocities (3, n_bodies),
     wall velocities (2, n_walls), result)."""
-    from cdsim import simulate, solver
+    from cdsim.engine import simulate, solver
 
     w = d.scratch
     nc = d.contacts.count
@@ -341,7 +341,7 @@ def test_disk_points_have_no_normal_arm():
 @pytest.mark.parametrize("relax", [0.7, 1.3])
 def test_relaxed_sweep_converges_to_the_local_laws(polygons, relax):
     """omega != 1 reaches a point where every contact satisfies Signorini and Coulomb."""
-    from cdsim import solver
+    from cdsim.engine import solver
 
     n, seed, _, steps = _SCENES["pentagons" if polygons else "disks"]
     model, d = _box(n, seed, 0.4, 0.3, polygons, steps)
@@ -386,7 +386,7 @@ def test_relaxed_sweep_converges_to_the_local_laws(polygons, relax):
 
 def test_warm_start_matches_keys_as_a_lookup_does():
     """The merge-pass warm start gives each key its old impulse, or zero when it is new."""
-    from cdsim.solver import warm_start
+    from cdsim.engine.solver import warm_start
 
     rng = np.random.default_rng(2)
     old = rng.choice(10**9, size=5000, replace=False).astype(np.int64)

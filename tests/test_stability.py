@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 import stability_scenes as ss
 
-from cdsim.model import make_data, make_model
-from cdsim.simulate import step
+from cdsim.engine.model import make_data, make_model
+from cdsim.engine.simulate import step
 
 
 def _case_param(case: ss.Case):

@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cdsim import stages
 from cdsim.config import parse_text
-from cdsim.run import build_scene
-from cdsim.simulate import step
-from cdsim.stages import (
+from cdsim.engine.simulate import step
+from cdsim.protocol import stages
+from cdsim.protocol.stages import (
     BOTTOM,
     JAMMED_SHARE,
     LEFT,
@@ -24,6 +23,7 @@ from cdsim.stages import (
     stage_model,
     start_stage,
 )
+from cdsim.run import build_scene
 
 SIGMA0 = 1.0e4
 

@@ -1,4 +1,4 @@
-"""Run summaries (cdsim.summary): each warning stored in the run file, printed at the end of
+"""Run summaries (cdsim.io.summary): each warning stored in the run file, printed at the end of
 `cdsim run` even with --quiet and by `cdsim analyze`, fatal with --strict; the per-step
 columns behind them; and the run's feedback (progress bar, compile notice, --resume of a
 complete run)."""
@@ -18,8 +18,8 @@ from click.testing import CliRunner
 from cdsim import read_run
 from cdsim.cli import main
 from cdsim.config import load_config
+from cdsim.io.summary import PENETRATION_LIMIT, QUASI_STATIC_LIMIT, summary_lines
 from cdsim.run import _Reporter, run_config
-from cdsim.summary import PENETRATION_LIMIT, QUASI_STATIC_LIMIT, summary_lines
 
 SAMPLE = """\
 name: {name}
@@ -149,7 +149,7 @@ def test_unconverged_steps_are_counted_step_by_step(tmp_path: Path) -> None:
 
 
 def test_inertia_above_the_quasi_static_limit(tmp_path: Path) -> None:
-    from cdsim import stages
+    from cdsim.protocol import stages
 
     assert QUASI_STATIC_LIMIT == stages.QUASI_STATIC_LIMIT
     fast = _sample("fast", COMPACT.format(dur=0.05) + SHEAR.format(v=1.0), tol=1e-3, maxit=5000)
@@ -204,7 +204,7 @@ def test_analyze_prints_the_run_summary(tmp_path: Path) -> None:
 
 def test_a_run_file_without_the_columns(tmp_path: Path) -> None:
     """Files written before the per-step columns: the records' flags, and a note."""
-    from cdsim.runfile import RunWriter
+    from cdsim.io.runfile import RunWriter
 
     path = tmp_path / "old.h5"
     with RunWriter.create(path, config_text="solver: {max_iterations: 7}\n", config_hash="h",
@@ -301,7 +301,7 @@ def test_thresholds_and_shares_on_a_steps_table() -> None:
 
     import pandas as pd
 
-    from cdsim.summary import run_warnings
+    from cdsim.io.summary import run_warnings
 
     def run(unconverged: int, pen: float, inertia: float) -> SimpleNamespace:
         steps = pd.DataFrame({

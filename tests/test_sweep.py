@@ -1,4 +1,4 @@
-"""cdsim sweep on Dask and cdsim ensemble (cdsim.sweep, cdsim.ensemble).
+"""cdsim sweep on Dask and cdsim ensemble (cdsim.sweep, cdsim.analysis.ensemble).
 
 The members are tiny runs (16 disks, a few hundred steps); a LocalCluster of two
 single-threaded workers runs them, or a `dask scheduler` + `dask worker` pair

@@ -3,7 +3,7 @@
 # sigma0 = 1e4 Pa (N/m, unit thickness), density 2600 kg/m^3: with rigid grains only the
 # inertia number matters, I = (de/dt) <d> sqrt(rho/p) ~ 4e-5 here (quasi-static).
 # gap_recovery_time 0.05 s: the penetrations left by each solve are projected out, as in
-# the study's configs (cdsim.projection), beyond a slop of 1e-4 m.
+# the study's configs (cdsim.engine.projection), beyond a slop of 1e-4 m.
 # Compaction: in phase 0 the right and top walls close in homothetically, the top one from
 # 1 m/s (strain_rate = 1 m/s over the box height, twice the auto rate, whose faster wall moves
 # 2 % of d_min a step); stress control (walls at sigma0) from 0.1 sigma0 on both moving walls

@@ -8,11 +8,11 @@ Contract: :func:`step` advances ``data`` by ``model.dt`` in place:
 3. :func:`detect`: Verlet candidate lists refreshed when needed, narrow phase
    on x_m (disk kernels only for disks, polygon kernels only for polygons);
 4. solve: prepare, warm start from the previous step's impulses matched by
-   contact key, NLGS (:mod:`cdsim.solver`), store impulses;
+   contact key, NLGS (:mod:`cdsim.engine.solver`), store impulses;
 5. :func:`integrate`: x+ = x_m + theta h v+;
 6. :func:`project_positions` (only with solver.gap_recovery_time T > 0 and
    gap_recovery "position"): the penetrations left by the solve shrink by
-   h/T of themselves, bodies moved, velocities untouched (:mod:`cdsim.projection`).
+   h/T of themselves, bodies moved, velocities untouched (:mod:`cdsim.engine.projection`).
 
 Afterwards ``data.contacts`` holds the contact points of the step (on x_m),
 ``data.contact_rn``/``contact_rt`` their impulses (N s; force = impulse / h),
@@ -286,7 +286,7 @@ def prepare(model: Model, data: Data) -> None:
 
 
 def _recovery_scale(model: Model) -> float:
-    """1/(theta T) for the penetration term of :func:`cdsim.solver.prepare`; 0 when off
+    """1/(theta T) for the penetration term of :func:`cdsim.engine.solver.prepare`; 0 when off
     (T = 0) or when the recovery acts on positions (:func:`project_positions`)."""
     t = model.gap_recovery_time
     return 1.0 / (model.theta * t) if t > 0.0 and model.gap_recovery == "velocity" else 0.0
@@ -312,7 +312,7 @@ def project_positions(model: Model, data: Data) -> int:
     """Push the step's penetrations beyond the slop out by dt/T of their excess,
     velocities untouched.
 
-    :mod:`cdsim.projection` on the prepared points (their frames, arms and
+    :mod:`cdsim.engine.projection` on the prepared points (their frames, arms and
     W_nn) with the end-of-step gaps g_m + theta h u_n+; bodies and force-driven
     walls moved. Nothing unless solver.gap_recovery_time T > 0 with
     gap_recovery "position". Returns the number of penetrated points.

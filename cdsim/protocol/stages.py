@@ -1,6 +1,6 @@
 """Stage drivers: free motion, isotropic compaction and biaxial compression.
 
-Contract: a stage advances (Model, Data) step by step with :func:`cdsim.simulate.step`
+Contract: a stage advances (Model, Data) step by step with :func:`cdsim.engine.simulate.step`
 and decides when it ends; :func:`run_stage` calls ``on_record(progress)`` on every
 ``every``-th step of the stage and on its last step, where ``progress`` is a
 :class:`Progress` with the monitored quantities. Stage progress (steps done,
@@ -51,8 +51,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .model import WALL_FIXED, WALL_FORCE, WALL_VELOCITY, Data, Model, wall_inverse_mass
-from .simulate import kinetic_energy, step
+from cdsim.engine.model import WALL_FIXED, WALL_FORCE, WALL_VELOCITY, Data, Model, wall_inverse_mass
+from cdsim.engine.simulate import kinetic_energy, step
 
 LEFT, RIGHT, BOTTOM, TOP = 0, 1, 2, 3
 BOX_WALLS = ("left", "right", "bottom", "top")

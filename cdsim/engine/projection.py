@@ -1,7 +1,7 @@
 """Position projection: penetrations left by the solve pushed out, velocities untouched.
 
 Contract: :func:`project` moves bodies (and force-driven walls) after
-:func:`cdsim.simulate.integrate` so that each contact point's penetration
+:func:`cdsim.engine.simulate.integrate` so that each contact point's penetration
 shrinks by the fraction ``f = h / T`` of itself (``T`` the recovery time,
 ``solver.gap_recovery_time``), never opening an open point into penetration
 (to first order), and leaves every velocity as the solve made it. It is the
@@ -21,7 +21,7 @@ impulses push, and the pushes are in the contact forces, hence in the stresses
 with ``--gap-recovery velocity``).
 
 The problem solved, linearised on the step's contact frames (normals n, normal
-arms c_n = a x n, Delassus diagonal W_nn of :func:`cdsim.solver.prepare`):
+arms c_n = a x n, Delassus diagonal W_nn of :func:`cdsim.engine.solver.prepare`):
 pseudo-impulses p >= 0 (kg m) give the displacements d = M^-1 H p
 (d_x, d_y, d_angle per body; along its normal for a force-driven wall), and
 each point's gap changes by dg = n . (d_j - d_i) + c_nj da_j - c_ni da_i.

@@ -58,7 +58,7 @@ import numpy as np
 import pandas as pd
 from pyevtk.vtk import VtkGroup
 
-from . import analysis
+from cdsim import analysis
 
 DISK_SEGMENTS = 32  # vertices of a disk's outline polygon (area 0.64 % below the disk's)
 SLIDING_TOL = 1e-6  # relative distance to the Coulomb cone under which a contact slides

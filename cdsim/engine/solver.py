@@ -8,7 +8,7 @@ then the caller stores the impulses. The sweeps: :func:`nlgs_one_part` for
 one part (``solver.threads: 1``, the default: grain-grain points, then wall
 points), disks and polygons alike; :func:`nlgs` and :func:`nlgs_threads` for
 the two-part layout of ``solver.threads: 2`` (the same numbers on one thread
-or two, the second using :mod:`cdsim.sync`). All three are built from one
+or two, the second using :mod:`cdsim.engine.sync`). All three are built from one
 point update per kind of point (grain-grain or grain-wall, with friction or
 normal-only: the loops of :func:`_grain_range` and :func:`_wall_range`),
 inlined into each sweep. Body velocities are in sweep-local slots (:func:`local_numbering`),
@@ -55,7 +55,7 @@ deepest penetration grew from 5.4 % to 11.8 % of the mean radius for S2, from 8.
 to 54 % for S1; BENCHMARKS.md, "Penetration drift and the position projection").
 The remedy (``solver.gap_recovery_time`` T > 0) is by default
 a projection of the positions after the step, outside this law
-(:mod:`cdsim.projection`: impulses, stresses and the kinetic energy untouched;
+(:mod:`cdsim.engine.projection`: impulses, stresses and the kinetic energy untouched;
 with ``solver.gap_recovery_slop`` only the penetration beyond the slop).
 The alternative, ``solver.gap_recovery: velocity``, extends the gap term to
 a predicted penetration g_m < 0:
@@ -99,7 +99,7 @@ import math
 import numpy as np
 from numba import prange
 
-from cdsim import jit, sync
+from cdsim.engine import jit, sync
 
 
 @jit.hot
@@ -1170,7 +1170,7 @@ def nlgs_threads(
     Parts 0 and 1 share no body and no moving wall (:func:`sweep_order`), so
     sweeping them at the same time or one after the other gives the same
     numbers; the serial points and the norm follow on thread 0 between two
-    spin barriers (:mod:`cdsim.sync`). The threads are launched once per call
+    spin barriers (:mod:`cdsim.engine.sync`). The threads are launched once per call
     (a numba parallel region per sweep would cost more than it saves).
     Needs two threads (numba.get_num_threads() >= 2) to gain anything; with
     one it still returns the right answer after a short wait.

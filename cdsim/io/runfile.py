@@ -142,7 +142,7 @@ import h5py
 import numpy as np
 import yaml
 
-from . import __version__
+from cdsim import __version__
 
 try:
     import resource
@@ -1896,7 +1896,7 @@ class Run:
 
     @property
     def warnings(self) -> list:
-        """The run's warnings (:func:`cdsim.summary.run_warnings`, from the steps table):
+        """The run's warnings (:func:`cdsim.io.summary.run_warnings`, from the steps table):
         stages ended at max_duration, unconverged steps, inertia above the quasi-static
         limit, deep penetrations."""
         from .summary import run_warnings

@@ -35,7 +35,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-QUASI_STATIC_LIMIT = 1e-3  # as cdsim.stages.QUASI_STATIC_LIMIT (tests/test_summary.py)
+QUASI_STATIC_LIMIT = 1e-3  # as cdsim.protocol.stages.QUASI_STATIC_LIMIT (tests/test_summary.py)
 # Deepest penetration, in mean radii, above which a run warns: the settings BENCHMARKS.md's
 # "Run time against error" rejected let penetrations grow to 0.05-0.17 <R>, those the configs
 # keep stay near 0.03 (0.0307 there; `make quick`: disks 0.030, pentagons 0.043, README.md).

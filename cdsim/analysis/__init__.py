@@ -1395,7 +1395,7 @@ COLUMNS_DOC = """\
 Written by `cdsim analyze` (`cdsim.analysis.analyze_run`). Units SI; a stress is a force per
 unit length (N/m, 2D bodies of unit thickness). Compression positive for stresses and for e1,
 e2; ep dilation positive. Angles in radians in [0, pi). Full definitions and equations: the
-docstring of `cdsim/analysis.py`.
+docstring of `cdsim/analysis/`.
 
 ## curves.csv (one row per record)
 
@@ -1565,9 +1565,9 @@ def analyze_run(
     half-written table remains. ``cv``: already computed curves, to avoid
     recomputing them. Returns {"curves", "polar", "force_pdf", "summary",
     "columns"} -> path. Records that hold non-finite values (a run that blew up)
-    are refused first (:class:`cdsim.runfile.RunFileError`, nothing written).
+    are refused first (:class:`cdsim.io.runfile.RunFileError`, nothing written).
     """
-    from .runfile import RunFileError, first_non_finite
+    from cdsim.io.runfile import RunFileError, first_non_finite
 
     bad = first_non_finite(run)
     if bad is not None:
@@ -1621,7 +1621,7 @@ def analyze_file(
 
     ``outdir`` defaults to :func:`default_outdir`.
     """
-    from . import read_run
+    from cdsim import read_run
 
     run = read_run(path)
     return analyze_run(run, default_outdir(path) if outdir is None else outdir, nbins=nbins)

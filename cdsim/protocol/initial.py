@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import Config, ConfigError, parse_text
+from cdsim.config import Config, ConfigError, parse_text
 
 BOX_WALL_NAMES = ("left", "right", "bottom", "top")
 
@@ -39,7 +39,7 @@ BOX_WALL_NAMES = ("left", "right", "bottom", "top")
 class InitialStart:
     """What a run started from another run's record needs (shapes (N,) unless said)."""
 
-    body_shape: np.ndarray  # int8 codes (cdsim.shapes)
+    body_shape: np.ndarray  # int8 codes (cdsim.engine.shapes)
     body_sides: np.ndarray
     body_diameter: np.ndarray  # m
     state: dict[str, np.ndarray]  # the record's engine state (cdsim.run.engine_state)
@@ -88,14 +88,14 @@ def _source_wall_mass(run) -> np.ndarray:  # noqa: ANN001
     if "wall_mass" in run.meta:
         return np.asarray(run.meta["wall_mass"], float)
     # a run file written before meta held them: rebuild the source scene
-    from .run import build_scene
+    from cdsim.run import build_scene
 
     return np.asarray(build_scene(parse_text(run.config_text)).wall_mass, float)
 
 
 def load_initial(config: Config) -> InitialStart:
     """Read the record of ``config.initial``; raises ConfigError naming the key at fault."""
-    from .runfile import RunFileError, read_run
+    from cdsim.io.runfile import RunFileError, read_run
 
     spec = config.initial
     path = config.initial_path

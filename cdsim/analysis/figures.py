@@ -65,7 +65,7 @@ from matplotlib.collections import EllipseCollection, LineCollection, PolyCollec
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch, Rectangle  # noqa: E402
 
-from . import analysis  # noqa: E402
+from cdsim import analysis  # noqa: E402
 
 FIGURE_NAMES = (
     "fig1_snapshots",
@@ -303,7 +303,7 @@ def _resolve(runs: Sequence[Any]) -> list[Any]:
     out = []
     for r in runs:
         if isinstance(r, (str, os.PathLike)):
-            from . import read_run
+            from cdsim import read_run
 
             r = read_run(r)
         out.append(r)
@@ -343,9 +343,9 @@ def make_figures(
     runs = _resolve(runs)
     if not runs:
         raise FiguresError("make_figures: no run")
-    for r in runs:  # a run stopped before its first record (cdsim.runfile.usable_run)
+    for r in runs:  # a run stopped before its first record (cdsim.io.runfile.usable_run)
         if len(r.steps) == 0:
-            from .runfile import RunFileError
+            from cdsim.io.runfile import RunFileError
 
             raise RunFileError(f"{getattr(r, 'path', 'a run')}: no records yet, nothing to draw")
     out = Path(outdir)

@@ -59,13 +59,13 @@ class EnsembleError(Exception):
 def _member_curves(run_file: Path, cache: Path) -> pd.DataFrame:
     """curves() of a member, cached beside its run file (recomputed when the cache is
     older than the run file or than the analysis code)."""
-    from . import analysis
-    from .analysis import atomic_write, curves
+    from cdsim import analysis
+    from cdsim.analysis import atomic_write, curves
 
     newest = max(run_file.stat().st_mtime, Path(analysis.__file__).stat().st_mtime)
     if cache.exists() and cache.stat().st_mtime >= newest:
         return pd.read_csv(cache)
-    from .runfile import read_run
+    from cdsim.io.runfile import read_run
 
     with read_run(run_file) as run:
         cv = curves(run)
@@ -119,8 +119,8 @@ def analyze_sweep(
     say: Callable[[str], None] = print,
 ) -> list[Path]:
     """Write members.csv, ensemble.csv, ensemble_curves.csv and figures; returns paths."""
-    from .analysis import atomic_write
-    from .sweep import read_manifest
+    from cdsim.analysis import atomic_write
+    from cdsim.sweep import read_manifest
 
     out = Path(outdir)
     rows = read_manifest(out)
@@ -196,7 +196,7 @@ def _figures(out: Path, ens: pd.DataFrame, ecurves: pd.DataFrame, keys: list[str
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .analysis import atomic_write
+    from cdsim.analysis import atomic_write
 
     paths = []
     if len(ecurves):

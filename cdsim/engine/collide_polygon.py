@@ -5,13 +5,13 @@ Contract (shared by the three kernels)
 Inputs are flat body arrays over *all* bodies (``body_x``, ``body_y``,
 ``body_angle``, ``body_radius`` = circumscribed radius R, ``body_sides`` = n,
 3 <= n <= MAX_SIDES for a polygon) and a candidate list (pairs or body indices)
-from the broad phase. Geometry of a regular polygon (see :mod:`cdsim.shapes`):
+from the broad phase. Geometry of a regular polygon (see :mod:`cdsim.engine.shapes`):
 vertex k is at ``c + R u_k`` with ``u_k = (cos(a + 2 pi k/n), sin(a + 2 pi k/n))``,
 edge k joins vertex k to vertex k+1 (counter-clockwise), its outward unit normal
 is ``m_k = (cos(a + pi (2k+1)/n), sin(...))`` and its line is at the apothem
 ``R cos(pi/n)`` from the centre.
 
-Outputs are the arrays of a :class:`cdsim.contacts.ContactBuffer` in the order
+Outputs are the arrays of a :class:`cdsim.engine.contacts.ContactBuffer` in the order
 of ``ContactBuffer.arrays()``: ``i, j, kind, slot, fa, fb, x, y, nx, ny, gap``.
 A kernel writes the points whose gap is below ``alert`` from row ``start`` on and
 returns the new count, or -1 when a point would not fit (capacity = ``len(out_i)``;

@@ -1,6 +1,6 @@
 """Narrow phase for disks and walls.
 
-Contract (see :mod:`cdsim.contacts`): kernels take candidate lists and body
+Contract (see :mod:`cdsim.engine.contacts`): kernels take candidate lists and body
 arrays, write contact points whose gap is below ``alert`` into the output
 arrays from index ``start`` and return the new count, or -1 when the
 capacity would be exceeded.

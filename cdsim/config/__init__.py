@@ -52,7 +52,7 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
       angle                      random | number, rad (polygons)         random
     initial                      mapping: start from a record of another
                                  run file (its grains, walls, velocities
-                                 and contact impulses; cdsim.initial)
+                                 and contact impulses; cdsim.protocol.initial)
       run                        path of a run file of a generated box   R
                                  sample (relative: to the config's folder)
       record                     last | integer (record index, < 0 from  last
@@ -79,7 +79,7 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
       gap_recovery               position | velocity: how T acts;        position
                                  position: bodies moved apart after
                                  the step, velocities and forces kept
-                                 (cdsim.projection); velocity: the bias
+                                 (cdsim.engine.projection); velocity: the bias
                                  -g / (theta T) in the contact law
       gap_recovery_slop          number >= 0, m: with position, a        0
                                  penetration shallower than this is
@@ -166,7 +166,9 @@ DEFAULT_THETA = 0.5
 DEFAULT_NORM = "quad"
 DEFAULT_RELAXATION = 1.0  # NLGS relaxation factor
 DEFAULT_GAP_RECOVERY_TIME = 0.0  # s; 0: a penetration is never pushed apart
-DEFAULT_GAP_RECOVERY = "position"  # positions projected apart (cdsim.projection), velocities kept
+DEFAULT_GAP_RECOVERY = (
+    "position"  # positions projected apart (cdsim.engine.projection), velocities kept
+)
 DEFAULT_GAP_RECOVERY_SLOP = 0.0  # m: penetration the projection leaves alone
 DEFAULT_THREADS = 1  # threads of the NLGS sweep (1 or 2; 2 sweeps in two parts)
 DEFAULT_ISOTROPIC_MAX_DURATION = 20.0  # s
@@ -184,7 +186,7 @@ SHAPES = ("disk", "polygon")
 MIN_SIDES = 3
 MAX_SIDES = 32
 NORMS = ("quad", "max")
-GAP_RECOVERY_METHODS = ("position", "velocity")  # as cdsim.model.GAP_RECOVERY_METHODS
+GAP_RECOVERY_METHODS = ("position", "velocity")  # as cdsim.engine.model.GAP_RECOVERY_METHODS
 STAGE_KINDS = ("free", "isotropic", "biaxial")
 MAX_PACKING_FRACTION = 0.7  # densest loose packing the generator is asked to place
 FRACTION_SUM_TOLERANCE = 1e-6

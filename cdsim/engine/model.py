@@ -69,7 +69,9 @@ class Model:
     skin: float  # m: Verlet skin of the candidate lists
     relaxation: float = 1.0  # NLGS relaxation factor omega in (0, 2)
     gap_recovery_time: float = 0.0  # s: penetrations lose dt/T of themselves a step; 0: never
-    gap_recovery: str = "position"  # "position": cdsim.projection; "velocity": bias in the law
+    gap_recovery: str = (
+        "position"  # "position": cdsim.engine.projection; "velocity": bias in the law
+    )
     gap_recovery_slop: float = 0.0  # m: penetration the projection leaves alone
     threads: int = 1  # NLGS: 1 one part (solver.nlgs_one_part); 2 two parts on two threads
 
@@ -111,7 +113,7 @@ class Data:
     contact_key: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     contact_rn: np.ndarray = field(default_factory=lambda: np.zeros(0))  # N s, normal impulse
     contact_rt: np.ndarray = field(default_factory=lambda: np.zeros(0))  # N s, tangential impulse
-    # kg m, pseudo-impulse of the position projection (cdsim.projection), per point as rn
+    # kg m, pseudo-impulse of the position projection (cdsim.engine.projection), per point as rn
     contact_rp: np.ndarray = field(default_factory=lambda: np.zeros(0))
     wall_reaction: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # N, on grains
     iterations: int = 0
@@ -168,7 +170,7 @@ def make_model(
 ) -> Model:
     """Build a Model from per-body shape codes, side counts and circumscribed diameters.
 
-    Mass = density x area (unit thickness), inertia from :mod:`cdsim.shapes`.
+    Mass = density x area (unit thickness), inertia from :mod:`cdsim.engine.shapes`.
     Default alert distance: 0.1 x the smallest radius; default Verlet skin:
     0.5 x the smallest radius.
     """

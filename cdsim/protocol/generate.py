@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .shapes import SHAPE_DISK, SHAPE_POLYGON, body_area
+from cdsim.engine.shapes import SHAPE_DISK, SHAPE_POLYGON, body_area
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,9 @@ import numpy as np  # noqa: E402
 from matplotlib import animation  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 
-from . import analysis, figures  # noqa: E402
+from cdsim import analysis  # noqa: E402
+
+from . import figures  # noqa: E402
 
 FORMATS = (".gif", ".mp4")
 
