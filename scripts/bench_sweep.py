@@ -15,7 +15,7 @@ new sweep, the median over the rounds of the ratio new / baseline, and how far t
 impulses differ after the sweeps (max |r_new - r_old| / max |r_old|; "equal" when bit
 for bit). The compaction takes a few minutes on a loaded machine.
 
-BASELINE (the section so named below): the sweep kernels of cdsim/engine/solver.py before the
+BASELINE (the section so named below): the sweep kernels of cdsim/engine/solver/ before the
 point updates were shared (commit c568cf7), copied verbatim (docstrings shortened):
 nlgs_disks (one part, no polygon: what a disk scene ran), nlgs_flat (one part with
 polygons) and nlgs (two parts) with the _sweep_segments, _nlgs_serial and factor_blocks
@@ -39,19 +39,18 @@ import numpy as np
 from bench_engine import build
 
 from cdsim.engine import jit, simulate, solver
-from cdsim.engine.solver import (
+from cdsim.engine.solver import local_solve, local_solve_factored
+from cdsim.engine.solver.sweeps import (
     _keep_impulses,
     _max_norm_terms,
     _norm_value,
     _residual,
     _store_max_norm_terms,
-    local_solve,
-    local_solve_factored,
 )
 from cdsim.protocol.stages import StageState, set_box_forces, stage_model, start_stage
 
 # ==========================================================================================
-# BASELINE: cdsim/engine/solver.py's sweep kernels at commit c568cf7, verbatim. Not used by cdsim.
+# BASELINE: the solver's sweep kernels at commit c568cf7, verbatim. Not used by cdsim.
 # ==========================================================================================
 
 
