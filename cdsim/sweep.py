@@ -344,6 +344,10 @@ def _members(sweep: Sweep) -> list[Member]:
 
 
 # --- files -------------------------------------------------------------------------
+def _journal(run_path: Path) -> Path:
+    return run_path.with_name(run_path.name + ".journal")
+
+
 def _atomic_text(path: Path, text: str) -> None:
     from cdsim.analysis import atomic_write
 
@@ -413,6 +417,13 @@ def prepare(sweep: Sweep, outdir: str | os.PathLike, skip_invalid: bool = False)
         else:
             text = _member_config_text(sweep, m, members_dir)
             if not cfg_path.exists() or cfg_path.read_text(encoding="utf-8") != text:
+                if cfg_path.exists() and (run_path.exists() or _journal(run_path).exists()):
+                    raise SweepError(
+                        f"member {m.id}",
+                        f"its config differs from the one its run file {run_path} was made "
+                        "from (the sweep file or its base changed); run the changed sweep "
+                        "into another directory (-o), or remove that member's .h5 to rerun it",
+                    )
                 _atomic_text(cfg_path, text)
             prev = old.get(m.id)
             if prev and prev.get("status") == "complete" and run_path.exists():
@@ -521,7 +532,12 @@ def run_sweep(
 
     out = Path(outdir)
     rows = prepare(sweep, out, skip_invalid=skip_invalid)
-    todo = [m for m in sweep.members if rows[m.id]["status"] not in ("complete", "invalid")]
+    # replica-major: every setting gets its first replica before any gets a second, so a
+    # sweep stopped part way has balanced ensembles (Dask runs tasks in submission order)
+    todo = sorted(
+        (m for m in sweep.members if rows[m.id]["status"] not in ("complete", "invalid")),
+        key=lambda m: (m.replica, m.setting),
+    )
     done_before = sum(r["status"] == "complete" for r in rows.values())
     say(
         f"sweep {sweep.name}: {len(sweep.members)} members ({len(sweep.settings)} settings x "

@@ -1,16 +1,26 @@
-"""Run time against error by ensembles: the solver settings of a front sweep against its reference.
+"""Run time against error by ensembles: each solver setting of a front sweep against its reference.
 
-Reads the ensemble tables `cdsim ensemble` (or `cdsim sweep --analyze`) wrote into each
-sweep directory (configs/sweeps/front-*.yaml: setting 0 is the reference, dt 2e-4 and
-tolerance 1e-5). For each setting and residual measure m (q/p, a, a_n, a_t):
+Reads the tables `cdsim ensemble` (or `cdsim sweep --analyze`) wrote into each sweep
+directory (configs/sweeps/front-*.yaml: perturbed twins of one compacted packing sheared
+with one solver setting each). A setting's effective (dt, tolerance, max_iterations) is
+its values over the base config's. Two series:
+
+- time step: the settings at the base tolerance and iteration cap; reference the
+  smallest dt among them;
+- solver accuracy: the settings at the base dt (other tolerances and caps); reference
+  the smallest tolerance at the base cap.
+
+The base setting belongs to both. For each setting, series and residual measure m
+(q/p, a, a_n, a_t):
 
     error = mean_setting - mean_reference,  se = sqrt(sem_setting^2 + sem_reference^2)
 
-(independent ensembles; the members of one replica index share their perturbed start,
-so ``paired_*`` also gives the mean and standard error of the per-replica differences).
-A setting passes when |error| <= 2 se and |error| < 0.02 in q/p and 0.04 in a, a_n, a_t;
-the recommended setting is the cheapest (mean CPU seconds per member) that passes.
-The resolution reached is 2 se of the q/p difference.
+(independent ensembles; ``paired_*`` is the mean and standard error of the per-replica
+differences, the replicas of one index sharing their perturbed start). A setting passes
+when |error| <= 2 se and |error| < 0.02 in q/p and 0.04 in a, a_n, a_t for every measure;
+the recommended setting of a series is the cheapest (mean CPU seconds per member) that
+passes. The resolution reached is 2 se of the q/p difference. Unconverged steps (at the
+cap) are reported as a share of all steps.
 
     python scripts/front.py runs/sweeps/front-pentagons runs/sweeps/front-disks
 
@@ -26,39 +36,94 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import yaml
 
 MEASURES = {"q_over_p": 0.02, "a": 0.04, "an": 0.04, "at": 0.04}
+KEYS = {"solver.dt": "dt", "solver.tolerance": "tolerance", "solver.max_iterations": "cap"}
+
+
+def _base_solver(sweep_dir: Path) -> dict:
+    info = json.loads((sweep_dir / "sweep.json").read_text())
+    base = yaml.safe_load((sweep_dir / info["base"]).read_text())
+    s = base["solver"]
+    vals = {"dt": float(s["dt"]), "tolerance": float(s.get("tolerance", 1.666e-4)),
+            "cap": int(s.get("max_iterations", 10000))}  # fmt: skip
+    for k, v in info.get("set", {}).items():
+        if k in KEYS:
+            vals[KEYS[k]] = v
+    return vals
+
+
+def _unconverged_share(sweep_dir: Path, members: pd.DataFrame) -> pd.Series:
+    from cdsim import read_run
+
+    share = {}
+    for m in members["member"]:
+        with read_run(sweep_dir / "members" / f"{m}.h5") as run:
+            s = run.steps
+            share[m] = float(s["unconverged_steps"].sum() / max(s["interval_steps"].sum(), 1))
+    return pd.Series(share)
 
 
 def front(sweep_dir: Path) -> pd.DataFrame:
+    """One row per (setting, series) of a front sweep directory."""
     ens = pd.read_csv(sweep_dir / "ensemble.csv")
     members = pd.read_csv(sweep_dir / "members.csv")
     members["replica"] = members["member"].str.extract(r"-r(\d+)$")[0].astype(int)
-    ref = ens.iloc[0]
-    ref_members = members[members["setting"] == ref["setting"]].set_index("replica")
+    members["unconverged"] = members["member"].map(_unconverged_share(sweep_dir, members))
+    base = _base_solver(sweep_dir)
+    eff = []
+    for s in ens["setting"]:
+        v = dict(base)
+        v.update({KEYS[k]: x for k, x in json.loads(s).items() if k in KEYS})
+        eff.append(v)
+    ens = ens.assign(dt=[v["dt"] for v in eff], tolerance=[v["tolerance"] for v in eff],
+                     cap=[v["cap"] for v in eff])  # fmt: skip
+    series = {
+        "time step": ens[(ens["tolerance"] == base["tolerance"]) & (ens["cap"] == base["cap"])],
+        "solver accuracy": ens[ens["dt"] == base["dt"]],
+    }
+    refs = {
+        "time step": series["time step"].sort_values("dt").iloc[0],
+        "solver accuracy": series["solver accuracy"][
+            series["solver accuracy"]["cap"] == base["cap"]
+        ]
+        .sort_values("tolerance")
+        .iloc[0],
+    }
     rows = []
-    for _, e in ens.iterrows():
-        row = {"sweep": sweep_dir.name, "setting": e["setting"], "n": int(e["n"]),
-               "n_reference": int(ref["n"]), "cpu_seconds": e["cpu_seconds_mean"]}  # fmt: skip
-        mine = members[members["setting"] == e["setting"]].set_index("replica")
-        ok = True
-        for m, bound in MEASURES.items():
-            err = e[f"{m}_mean"] - ref[f"{m}_mean"]
-            se = math.hypot(e[f"{m}_sem"], ref[f"{m}_sem"])
+    for name, part in series.items():
+        ref = refs[name]
+        ref_members = members[members["setting"] == ref["setting"]].set_index("replica")
+        for _, e in part.iterrows():
+            mine = members[members["setting"] == e["setting"]].set_index("replica")
+            row = {"sweep": sweep_dir.name, "series": name, "dt": e["dt"],
+                   "tolerance": e["tolerance"], "cap": int(e["cap"]),
+                   "reference": e["setting"] == ref["setting"], "n": int(e["n"]),
+                   "n_reference": int(ref["n"]), "cpu_seconds": e["cpu_seconds_mean"],
+                   "unconverged_share": float(mine["unconverged"].mean())}  # fmt: skip
+            ok = True
             common = mine.index.intersection(ref_members.index)
-            d = (mine.loc[common, m] - ref_members.loc[common, m]).to_numpy(float)
-            row[f"{m}_mean"] = e[f"{m}_mean"]
-            row[f"{m}_error"], row[f"{m}_se"] = err, se
-            row[f"{m}_paired_error"] = float(np.mean(d)) if d.size else math.nan
-            row[f"{m}_paired_se"] = (
-                float(np.std(d, ddof=1) / math.sqrt(d.size)) if d.size > 1 else math.nan
-            )
-            ok &= bool(abs(err) <= 2 * se and abs(err) < bound)
-        row["passes"] = ok
-        rows.append(row)
+            for m, bound in MEASURES.items():
+                err = e[f"{m}_mean"] - ref[f"{m}_mean"]
+                se = math.hypot(e[f"{m}_sem"], ref[f"{m}_sem"])
+                d = (mine.loc[common, m] - ref_members.loc[common, m]).to_numpy(float)
+                row[f"{m}_mean"], row[f"{m}_sd"] = e[f"{m}_mean"], e[f"{m}_sd"]
+                row[f"{m}_error"], row[f"{m}_se"] = err, se
+                row[f"{m}_paired_error"] = float(np.mean(d)) if d.size else math.nan
+                row[f"{m}_paired_se"] = (
+                    float(np.std(d, ddof=1) / math.sqrt(d.size)) if d.size > 1 else math.nan
+                )
+                ok &= bool(abs(err) <= 2 * se and abs(err) < bound)
+            row["passes"] = ok
+            rows.append(row)
     df = pd.DataFrame(rows)
     df["resolution_q_over_p"] = 2 * df["q_over_p_se"]
     return df
+
+
+def _label(r: pd.Series) -> str:
+    return f"dt {r['dt']:g}, tol {r['tolerance']:g}, cap {r['cap']}"
 
 
 def main() -> None:
@@ -75,35 +140,36 @@ def main() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(parts), figsize=(5.5 * len(parts), 4.2), squeeze=False)
-    for ax, part in zip(axes[0], parts):
-        for _, r in part.iloc[1:].iterrows():
-            label = ", ".join(f"{k.split('.')[-1]}={v}" for k, v in json.loads(r["setting"]).items()
-                              if k != "output.every")  # fmt: skip
-            ax.errorbar(r["cpu_seconds"], abs(r["q_over_p_error"]), yerr=r["q_over_p_se"],
-                        marker="o" if r["passes"] else "x", capsize=3, label=label)  # fmt: skip
-        ax.axhline(0.02, color="k", lw=0.8, ls="--")
-        ax.axvline(part.iloc[0]["cpu_seconds"], color="grey", lw=0.8, ls=":")
-        ax.set_xscale("log")
-        ax.set_xlabel("CPU seconds per member (dotted: the reference)")
-        ax.set_ylabel("|residual q/p - reference| (bar: one standard error)")
-        n = f"{part['n'].min()}-{part['n'].max()}"
-        ax.set_title(f"{part.iloc[0]['sweep']} (n = {n} per setting)", fontsize=9)
-        ax.legend(fontsize=7)
+    fig, axes = plt.subplots(2, len(parts), figsize=(5.8 * len(parts), 8), squeeze=False)
+    for col, part in enumerate(parts):
+        for row, (name, s) in enumerate(part.groupby("series", sort=False)):
+            ax = axes[row][col]
+            for _, r in s.iterrows():
+                marker = "s" if r["reference"] else ("o" if r["passes"] else "x")
+                label = _label(r) + (" (ref.)" if r["reference"] else "")
+                ax.errorbar(r["cpu_seconds"], abs(r["q_over_p_error"]), yerr=r["q_over_p_se"],
+                            marker=marker, capsize=3, label=label)  # fmt: skip
+            ax.axhline(0.02, color="k", lw=0.8, ls="--")
+            ax.set_xscale("log")
+            ax.set_xlabel("CPU seconds per member")
+            ax.set_ylabel("|residual q/p - reference| (bar: 1 se)")
+            ax.set_title(f"{part.iloc[0]['sweep']}: {name} (n = {s['n'].min()}-{s['n'].max()})",
+                         fontsize=9)  # fmt: skip
+            ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "front.png", dpi=130)
-    cols = ["sweep", "setting", "n", "cpu_seconds", "q_over_p_mean", "q_over_p_error",
-            "q_over_p_se", "a_error", "a_se", "an_error", "at_error", "passes"]  # fmt: skip
-    with pd.option_context("display.width", 200, "display.max_colwidth", 60):
+    cols = ["sweep", "series", "dt", "tolerance", "cap", "n", "cpu_seconds",
+            "unconverged_share", "q_over_p_mean", "q_over_p_error", "q_over_p_se",
+            "a_error", "a_se", "an_error", "at_error", "passes"]  # fmt: skip
+    with pd.option_context("display.width", 250, "display.max_columns", 30):
         print(df[cols].round(4).to_string(index=False))
     for part in parts:
-        ok = part.iloc[1:][part.iloc[1:]["passes"]]
-        best = ok.sort_values("cpu_seconds").iloc[0]["setting"] if len(ok) else "none"
-        res = part["resolution_q_over_p"].iloc[1:].median()
-        print(
-            f"{part.iloc[0]['sweep']}: cheapest passing setting {best}; "
-            f"resolution (2 se of a q/p difference, median) {res:.3f}"
-        )
+        for name, s in part.groupby("series", sort=False):
+            ok = s[s["passes"]]
+            best = _label(ok.sort_values("cpu_seconds").iloc[0]) if len(ok) else "none"
+            res = s["resolution_q_over_p"][~s["reference"]].median()
+            print(f"{part.iloc[0]['sweep']}, {name}: cheapest passing setting {best}; "
+                  f"resolution (2 se of a q/p difference, median) {res:.3f}")  # fmt: skip
     print(f"wrote {out / 'front.csv'}, {out / 'front.png'}")
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -315,3 +316,43 @@ def test_set_gives_every_member_a_value_before_its_setting(tmp_path):
     a, b = load_sweep(sweep).members
     assert a.config["solver"]["dt"] == b.config["solver"]["dt"] == 2e-3
     assert (a.config["output"]["every"], b.config["output"]["every"]) == (3, 7)
+
+
+def test_a_member_whose_config_changed_under_its_run_file_is_refused(ref, tmp_path):
+    """Changing the sweep after a member ran must not keep the old run as the new
+    member's result: prepare refuses (naming the member) and writes nothing new."""
+    from cdsim.sweep import prepare
+
+    out = tmp_path / "out"
+    shutil.copytree(ref, out)
+    _write(tmp_path, GRID)
+    prepare(load_sweep(tmp_path / "grid.yaml"), out)  # unchanged: accepted, all complete
+    assert set(pd.read_csv(out / "manifest.csv")["status"]) == {"complete"}
+    before = (out / "members" / "s000-r00.yaml").read_text()
+    _write(tmp_path, GRID.replace("[0.2, 0.4]", "[0.3, 0.4]"))
+    with pytest.raises(SweepError, match="member s000-r00.*differs"):
+        prepare(load_sweep(tmp_path / "grid.yaml"), out)
+    assert (out / "members" / "s000-r00.yaml").read_text() == before
+
+
+def test_members_are_submitted_replica_major(tmp_path, monkeypatch):
+    """A sweep stopped part way has balanced ensembles: every setting's replica 0 is
+    submitted before any setting's replica 1."""
+    import cdsim.sweep as sw
+
+    _write(tmp_path, GRID)
+    order: list[str] = []
+
+    class Recorder:  # a client that records what is submitted and runs nothing
+        def submit(self, fn, cfg, run, key, pure):  # noqa: ANN001, ANN202
+            order.append(Path(cfg).stem)
+
+        def close(self) -> None:
+            pass
+
+    monkeypatch.setattr(sw, "_client", lambda scheduler, workers: (Recorder(), None))
+    monkeypatch.setattr("dask.distributed.as_completed", lambda futures: iter(()))
+    sw.run_sweep(load_sweep(tmp_path / "grid.yaml"), tmp_path / "out", say=lambda s: None)
+    reps = [int(m.split("-r")[1]) for m in order]
+    assert len(order) == 8 and reps == sorted(reps)
+    assert [m.split("-")[0] for m in order[:4]] == ["s000", "s001", "s002", "s003"]
