@@ -7,9 +7,9 @@ Public entry points: :func:`read_run` (run files), :mod:`cdsim.config`
 __version__ = "0.1.0"
 
 
-def read_run(path):  # noqa: ANN001, ANN201 - thin re-export, documented in cdsim.io.runfile
-    """Open a run file; see :func:`cdsim.io.runfile.read_run`."""
-    from cdsim.io.runfile import read_run as _read_run
+def read_run(path):  # noqa: ANN001, ANN201 - thin re-export, documented in cdsim.io.reader
+    """Open a run file; see :func:`cdsim.io.read_run`."""
+    from cdsim.io import read_run as _read_run
 
     return _read_run(path)
 

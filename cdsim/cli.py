@@ -155,7 +155,7 @@ def _run(config: str, out: str | None, resume: bool, force: bool, quiet: bool,
         click.echo(f"error: {path}: no run file to resume", err=True)
         sys.exit(2)
     from cdsim.config import ConfigError
-    from cdsim.io.runfile import DiskFullError, RunFileError
+    from cdsim.io import DiskFullError, RunFileError
 
     from .run import RunFailed, RunWriteError, run_complete, run_config
 
@@ -190,7 +190,7 @@ def _run(config: str, out: str | None, resume: bool, force: bool, quiet: bool,
 def _summary(path: Path, quiet: bool, strict: bool) -> None:
     """The closing summary of a run file on stderr (warnings even when quiet); with
     ``strict``, exit 1 when there is any warning."""
-    from cdsim.io.runfile import RunFileError, read_run
+    from cdsim.io import RunFileError, read_run
     from cdsim.io.summary import print_summary
 
     try:
@@ -226,7 +226,7 @@ def analyze(runfile: str, out: str | None, force: bool) -> None:
     Refuses an output directory that holds files unless --force.
     """
     from cdsim.analysis import analyze_run
-    from cdsim.io.runfile import RunFileError, read_run
+    from cdsim.io import RunFileError, read_run
     from cdsim.io.summary import summary_lines
 
     path = Path(runfile)
@@ -266,7 +266,7 @@ def figures(runfiles: tuple[str, ...], out: str | None, fmt: str, dpi: float, xa
             force: bool) -> None:  # fmt: skip
     """Draw the study's seven figures from one or more run files (overlaid)."""
     from cdsim.analysis.figures import FiguresError, figure_paths, make_figures
-    from cdsim.io.runfile import RunFileError, read_run, usable_run
+    from cdsim.io import RunFileError, read_run, usable_run
 
     first = Path(runfiles[0])
     if out is not None:
@@ -308,7 +308,7 @@ def export(runfile: str, out: str | None, records: str | None, disk_segments: in
     """Write RUN.h5 as VTK files for ParaView: grains, contacts and walls per record (.vtu)
     and one time series of each (.pvd)."""
     from cdsim.analysis.vtk import DISK_SEGMENTS, ExportError, export_run, parse_records
-    from cdsim.io.runfile import RunFileError, read_run
+    from cdsim.io import RunFileError, read_run
 
     path = Path(runfile)
     outdir = Path(out) if out else path.with_name(f"{path.stem}-vtk")
@@ -424,7 +424,7 @@ def movie(runfile: str, out: str | None, stage: str | None, every: int, fps: flo
           force: bool) -> None:  # fmt: skip
     """Animate the force network of RUN.h5 over a stage (GIF, or MP4 with ffmpeg)."""
     from cdsim.analysis.movie import MovieError, make_movie, movie_records
-    from cdsim.io.runfile import RunFileError, read_run
+    from cdsim.io import RunFileError, read_run
 
     path = Path(runfile)
     try:

@@ -359,7 +359,7 @@ class RunWriteError(Exception):
 
 def _write_failure(out: Path, k: int, exc: BaseException) -> RunWriteError:
     """A one-line RunWriteError from an h5py/OS error (their messages span lines)."""
-    from cdsim.io.runfile import is_space_error, resume_space_needed
+    from cdsim.io import is_space_error, resume_space_needed
 
     text = " ".join(str(exc).split())
     m = re.search(r"errno = (\d+)", text)
@@ -658,7 +658,7 @@ def kernels_cold(model: Model) -> bool:
 def run_complete(config: Config, out: str | Path) -> bool:
     """Whether ``out`` is a run of ``config`` whose last stage is done: a ``--resume``
     of it has nothing to do and writes nothing."""
-    from cdsim.io.runfile import read_run
+    from cdsim.io import read_run
 
     with read_run(out) as run:
         if run.attrs.get("config_hash") != config_hash(config) or len(run) == 0:
@@ -701,7 +701,7 @@ def _run_config(
     stop_after: Callable[[Progress], bool] | None,
     intr: _Interrupt,
 ) -> Path:
-    from cdsim.io.runfile import RunFileError, RunWriter, clear_stale_lock, read_run
+    from cdsim.io import RunFileError, RunWriter, clear_stale_lock, read_run
 
     def stopped_before(what: str) -> RunInterrupted:
         return RunInterrupted(f"interrupted ({intr.name}) {what}", out, data.step, intr.signum)

@@ -101,7 +101,7 @@ def start(cwd: Path, *args: str) -> subprocess.Popen:
 
 def records(path: Path) -> int:
     from cdsim import read_run
-    from cdsim.io.runfile import RunFileError
+    from cdsim.io import RunFileError
 
     try:
         with read_run(path) as run:
@@ -231,7 +231,7 @@ def main() -> None:
                 + debris(d, {"scene.yaml", "x.h5", "x.h5.journal"}),
             )
 
-        from cdsim.io.runfile import resume_space_needed
+        from cdsim.io import resume_space_needed
 
         d = case("resume with the room named")
         x = killed_file(d, d / "scene.yaml", ref, "x.h5", int(size * 0.9))

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from cdsim.io.runfile import RunWriter
+from cdsim.io import RunWriter
 
 CONFIG_TEXT = "name: kill-test\nseed: 7\nsolver: {dt: 0.001}\n"
 CONFIG_HASH = "kill-test-0001"

@@ -27,7 +27,7 @@ from click.testing import CliRunner
 
 from cdsim import read_run
 from cdsim.cli import main
-from cdsim.io.runfile import SCHEMA_VERSION, RunFileError
+from cdsim.io import SCHEMA_VERSION, RunFileError
 
 ROOT = Path(__file__).resolve().parents[1]
 CDSIM = Path(sys.executable).with_name("cdsim")

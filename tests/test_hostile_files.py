@@ -29,7 +29,7 @@ from click.testing import CliRunner
 
 from cdsim import read_run
 from cdsim.cli import main
-from cdsim.io.runfile import RunFileError, resume_space_needed
+from cdsim.io import RunFileError, resume_space_needed
 
 HERE = Path(__file__).resolve().parent
 CDSIM = Path(sys.executable).with_name("cdsim")
@@ -285,17 +285,17 @@ def test_a_run_file_that_appears_during_the_start_is_exit_2_as_in_the_pre_check(
     column, tmp_path, monkeypatch
 ):
     """Two runs racing to one file: the loser is told "exists" with the pre-check's status."""
-    import cdsim.io.runfile as runfile
+    from cdsim.io import RunWriter
 
     cfg, ref = column
     out = tmp_path / "raced.h5"
-    real = runfile.RunWriter.create.__func__
+    real = RunWriter.create.__func__
 
     def create(cls, path, **kw):  # noqa: ANN001, ANN003, ANN202
         out.write_bytes(ref.read_bytes())  # the other run got there first
         return real(cls, path, **kw)
 
-    monkeypatch.setattr(runfile.RunWriter, "create", classmethod(create))
+    monkeypatch.setattr(RunWriter, "create", classmethod(create))
     res = CliRunner().invoke(main, ["run", str(cfg), "-o", str(out), "--quiet"])
     assert res.exit_code == 2, res.output
     assert "run file exists" in res.stderr and res.stderr.count("\n") == 1

@@ -178,7 +178,7 @@ def test_analyze_and_figures_refuse_non_finite_records(nan_file, command):
 
 
 def test_non_finite_steps_columns_are_found_too(nan_file):
-    from cdsim.io.runfile import first_non_finite
+    from cdsim.io import first_non_finite
 
     class Steps:  # the run with an infinite kinetic energy in record 1's steps row
         def __init__(self, run) -> None:  # noqa: ANN001

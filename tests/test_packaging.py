@@ -33,7 +33,7 @@ def test_metadata_license_and_python_range() -> None:
 
 def test_a_run_file_reads_without_fcntl(tmp_path: Path) -> None:
     """Without fcntl (Windows) read_run works and a writer says what it lacks."""
-    from cdsim.io.runfile import RunWriter
+    from cdsim.io import RunWriter
 
     path = tmp_path / "r.h5"
     with RunWriter.create(path, config_text="name: x\n", config_hash="h", meta={},
@@ -44,7 +44,7 @@ def test_a_run_file_reads_without_fcntl(tmp_path: Path) -> None:
         import sys
         sys.modules["fcntl"] = None  # what "import fcntl" meets on Windows: ImportError
         from cdsim import read_run
-        from cdsim.io.runfile import RunFileError, RunWriter
+        from cdsim.io import RunFileError, RunWriter
         with read_run({str(path)!r}) as r:
             print(len(r), float(r.steps["time"][0]))
         try:

@@ -31,7 +31,7 @@ import pytest
 
 from cdsim import read_run
 from cdsim.config import load_config
-from cdsim.io.runfile import RunFileError
+from cdsim.io import RunFileError
 from cdsim.run import RunInterrupted, run_config
 
 CDSIM = Path(sys.executable).with_name("cdsim")

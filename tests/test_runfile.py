@@ -1,4 +1,4 @@
-"""Tests of cdsim.io.runfile: round trip, errors, resume, and SIGKILL at random moments."""
+"""Tests of the run file (cdsim.io): round trip, errors, resume, and SIGKILL at random moments."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ import pandas as pd
 import pytest
 
 from cdsim import read_run as read_run_reexport
-from cdsim.io.runfile import SCHEMA_VERSION, RunFileError, RunWriter, read_run
+from cdsim.io import SCHEMA_VERSION, RunFileError, RunWriter, read_run
 
 HERE = Path(__file__).resolve().parent
 HELPER = HERE / "_kill_writer.py"

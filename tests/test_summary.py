@@ -204,7 +204,7 @@ def test_analyze_prints_the_run_summary(tmp_path: Path) -> None:
 
 def test_a_run_file_without_the_columns(tmp_path: Path) -> None:
     """Files written before the per-step columns: the records' flags, and a note."""
-    from cdsim.io.runfile import RunWriter
+    from cdsim.io import RunWriter
 
     path = tmp_path / "old.h5"
     with RunWriter.create(path, config_text="solver: {max_iterations: 7}\n", config_hash="h",

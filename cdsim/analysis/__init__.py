@@ -1565,9 +1565,9 @@ def analyze_run(
     half-written table remains. ``cv``: already computed curves, to avoid
     recomputing them. Returns {"curves", "polar", "force_pdf", "summary",
     "columns"} -> path. Records that hold non-finite values (a run that blew up)
-    are refused first (:class:`cdsim.io.runfile.RunFileError`, nothing written).
+    are refused first (:class:`cdsim.io.RunFileError`, nothing written).
     """
-    from cdsim.io.runfile import RunFileError, first_non_finite
+    from cdsim.io import RunFileError, first_non_finite
 
     bad = first_non_finite(run)
     if bad is not None:

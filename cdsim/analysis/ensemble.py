@@ -65,7 +65,7 @@ def _member_curves(run_file: Path, cache: Path) -> pd.DataFrame:
     newest = max(run_file.stat().st_mtime, Path(analysis.__file__).stat().st_mtime)
     if cache.exists() and cache.stat().st_mtime >= newest:
         return pd.read_csv(cache)
-    from cdsim.io.runfile import read_run
+    from cdsim.io import read_run
 
     with read_run(run_file) as run:
         cv = curves(run)

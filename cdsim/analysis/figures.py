@@ -343,9 +343,9 @@ def make_figures(
     runs = _resolve(runs)
     if not runs:
         raise FiguresError("make_figures: no run")
-    for r in runs:  # a run stopped before its first record (cdsim.io.runfile.usable_run)
+    for r in runs:  # a run stopped before its first record (cdsim.io.usable_run)
         if len(r.steps) == 0:
-            from cdsim.io.runfile import RunFileError
+            from cdsim.io import RunFileError
 
             raise RunFileError(f"{getattr(r, 'path', 'a run')}: no records yet, nothing to draw")
     out = Path(outdir)

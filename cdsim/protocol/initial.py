@@ -95,7 +95,7 @@ def _source_wall_mass(run) -> np.ndarray:  # noqa: ANN001
 
 def load_initial(config: Config) -> InitialStart:
     """Read the record of ``config.initial``; raises ConfigError naming the key at fault."""
-    from cdsim.io.runfile import RunFileError, read_run
+    from cdsim.io import RunFileError, read_run
 
     spec = config.initial
     path = config.initial_path
