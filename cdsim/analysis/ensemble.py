@@ -58,11 +58,11 @@ class EnsembleError(Exception):
 
 def _member_curves(run_file: Path, cache: Path) -> pd.DataFrame:
     """curves() of a member, cached beside its run file (recomputed when the cache is
-    older than the run file or than the analysis code)."""
-    from cdsim import analysis
-    from cdsim.analysis import atomic_write, curves
+    older than the run file or than the analysis code that computes the curves)."""
+    from cdsim.analysis import atomic_write, curves, measures, run_curves
 
-    newest = max(run_file.stat().st_mtime, Path(analysis.__file__).stat().st_mtime)
+    code = (Path(m.__file__).stat().st_mtime for m in (measures, run_curves))
+    newest = max(run_file.stat().st_mtime, *code)
     if cache.exists() and cache.stat().st_mtime >= newest:
         return pd.read_csv(cache)
     from cdsim.io import read_run
