@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cdsim.config import Config, config_hash
+from cdsim.config import BOX_WALLS, Config, config_hash
 from cdsim.engine import jit
 from cdsim.engine.contacts import KIND_NAMES
 from cdsim.engine.model import (
@@ -55,7 +55,6 @@ from cdsim.engine.simulate import contact_forces
 from cdsim.protocol.generate import generate_sample
 from cdsim.protocol.stages import (
     BOX_NORMALS,
-    BOX_WALLS,
     Progress,
     StageState,
     run_stage,
@@ -107,16 +106,8 @@ def _initial_scene(config: Config, common: dict) -> Scene:
 
 def build_scene(config: Config) -> Scene:
     """Model and initial Data of a config (explicit bodies or a generated sample)."""
-    solver = config.solver
-    common = dict(
-        density=config.density, mu_grain=config.friction.grain_grain,
-        mu_wall=config.friction.grain_wall, gravity=config.gravity, dt=solver.dt,
-        theta=solver.theta, tolerance=solver.tolerance, max_iterations=solver.max_iterations,
-        norm=solver.norm, alert=solver.alert, skin=solver.verlet_skin,
-        relaxation=solver.relaxation, threads=solver.threads,
-        gap_recovery_time=solver.gap_recovery_time,
-        gap_recovery=solver.gap_recovery, gap_recovery_slop=solver.gap_recovery_slop,
-    )  # fmt: skip
+    common = dict(density=config.density, solver=config.solver, friction=config.friction,
+                  gravity=config.gravity)  # fmt: skip
     if config.initial is not None:
         return _initial_scene(config, common)
     if config.sample is not None:

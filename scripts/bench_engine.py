@@ -40,12 +40,12 @@ from pathlib import Path
 
 import numpy as np
 
+from cdsim.config import BOX_WALLS, Friction, SolverSpec
 from cdsim.engine.model import make_data, make_model
 from cdsim.engine.simulate import step
 from cdsim.protocol.generate import generate_sample
 from cdsim.protocol.stages import (
     BOX_NORMALS,
-    BOX_WALLS,
     StageState,
     set_box_forces,
     stage_model,
@@ -66,10 +66,16 @@ def build(shape: str, n: int, dt: float, tol: float, seed: int, relaxation: floa
         fractions=[0.5, 0.34, 0.16], aspect_ratio=2.0, packing_fraction=None, seed=seed,
     )  # fmt: skip
     model = make_model(
-        shape=s.shape, sides=s.sides, diameter=s.diameter, density=2600.0,
-        wall_name=BOX_WALLS, wall_normal=BOX_NORMALS, mu_grain=0.4, mu_wall=0.0, dt=dt,
-        tolerance=tol, max_iterations=10000, relaxation=relaxation,
-    )  # fmt: skip
+        shape=s.shape,
+        sides=s.sides,
+        diameter=s.diameter,
+        density=2600.0,
+        wall_name=BOX_WALLS,
+        wall_normal=BOX_NORMALS,
+        solver=SolverSpec(dt=dt, tolerance=tol, max_iterations=10000, relaxation=relaxation),
+        friction=Friction(grain_grain=0.4, grain_wall=0.0),
+        gravity=(0.0, 0.0),
+    )
     data = make_data(model, x=s.x, y=s.y, angle=s.angle,
                      wall_point=[[0, 0], [s.width, 0], [0, 0], [0, s.height]])  # fmt: skip
     dmean = float(np.mean(s.diameter))

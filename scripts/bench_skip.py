@@ -69,7 +69,7 @@ def sweep_cost(model, data, sweeps: int, kernel: str, mu_grain: float):
     simulate.free_velocity(model, d)
     w = d.scratch
     nc = d.contacts.count
-    mu = np.where(w.j < 0, model.mu_wall, mu_grain)
+    mu = np.where(w.j < 0, model.friction_grain_wall, mu_grain)
     inv = (model.body_inv_mass, model.body_inv_inertia)
     walls = (model.wall_nx, model.wall_ny, model.wall_inv_mass)
 
@@ -83,7 +83,7 @@ def sweep_cost(model, data, sweeps: int, kernel: str, mu_grain: float):
         solver.nlgs_one_part(
             nc, w.bounds[1], w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt,
             w.wnt, w.bias, mu, rn, rt, *v, *inv, *wv, *walls, 0.0, sweeps, 0,
-            kernel != "disks", mu_grain > 0.0, model.mu_wall > 0.0, 1.0,
+            kernel != "disks", mu_grain > 0.0, model.wall_friction, 1.0,
         )  # fmt: skip
 
     run()

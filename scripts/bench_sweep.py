@@ -688,7 +688,7 @@ def kernels(model, d, sweeps: int):
     nc = d.contacts.count
     two = b[4] > b[2]
     geo = (w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt, w.bias, w.mu)
-    flags = (model.has_polygons, model.mu_grain > 0.0, model.mu_wall > 0.0, 1.0)
+    flags = (model.has_polygons, model.grain_friction, model.wall_friction, 1.0)
 
     def run(kernel):
         def go():
@@ -711,8 +711,8 @@ def kernels(model, d, sweeps: int):
         )
         label = "nlgs_flat"
     else:
-        disk = (w.i, w.j, w.nx, w.ny, w.cti, w.ctj, w.wnn, w.wtt, w.bias, model.mu_grain,
-                model.mu_wall)  # fmt: skip
+        disk = (w.i, w.j, w.nx, w.ny, w.cti, w.ctj, w.wnn, w.wtt, w.bias,
+                model.friction_grain_grain, model.friction_grain_wall)  # fmt: skip
         base = run(
             lambda rn, rt, v, wl: nlgs_disks(*one, *disk, rn, rt, *v, *wl, 0.0, sweeps, 0, 1.0)
         )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from specs import specs
 
 from cdsim.engine.model import WALL_FORCE, make_data, make_model
 
@@ -10,10 +11,21 @@ from cdsim.engine.model import WALL_FORCE, make_data, make_model
 def disk_column(n=10, d=0.025, mu=0.4, dt=1e-3, tol=1e-6, relaxation=1.0):
     """n equal disks stacked on a floor at y = 0 under gravity."""
     model = make_model(
-        shape=np.zeros(n), sides=np.zeros(n), diameter=np.full(n, d), density=2600.0,
-        wall_name=("floor",), wall_normal=[[0.0, 1.0]], gravity=(0.0, -9.81), dt=dt,
-        mu_grain=mu, mu_wall=mu, tolerance=tol, relaxation=relaxation,
-    )  # fmt: skip
+        shape=np.zeros(n),
+        sides=np.zeros(n),
+        diameter=np.full(n, d),
+        density=2600.0,
+        wall_name=("floor",),
+        wall_normal=[[0.0, 1.0]],
+        **specs(
+            gravity=(0.0, -9.81),
+            dt=dt,
+            mu_grain=mu,
+            mu_wall=mu,
+            tolerance=tol,
+            relaxation=relaxation,
+        ),
+    )
     data = make_data(model, x=np.zeros(n), y=d / 2 + d * np.arange(n), wall_point=[[0.0, 0.0]])
     return model, data
 
@@ -33,9 +45,14 @@ def disk_box(n=200, seed=0, mu=0.4, dt=1e-3, speed=0.5, ratio=2.0, tol=1e-5, box
     normals = [[0, 1], [0, -1], [1, 0], [-1, 0]]
     points = [[0, 0], [0, L], [0, 0], [L, 0]]
     model = make_model(
-        shape=np.zeros(n), sides=np.zeros(n), diameter=diam, density=2600.0, wall_name=walls,
-        wall_normal=normals, dt=dt, mu_grain=mu, mu_wall=mu, tolerance=tol,
-    )  # fmt: skip
+        shape=np.zeros(n),
+        sides=np.zeros(n),
+        diameter=diam,
+        density=2600.0,
+        wall_name=walls,
+        wall_normal=normals,
+        **specs(dt=dt, mu_grain=mu, mu_wall=mu, tolerance=tol),
+    )
     v = rng.normal(size=(n, 2)) * speed
     data = make_data(model, x=x, y=y, vx=v[:, 0], vy=v[:, 1], omega=rng.normal(size=n) * 5,
                      wall_point=points)  # fmt: skip
@@ -53,12 +70,16 @@ def piston_box(n=100, seed=1, force=50.0, wall_mass=10.0, dt=1e-3):
     y = (gy.ravel()[:n] + 0.5) * pitch
     diam = rng.uniform(0.02, 0.028, n)
     model = make_model(
-        shape=np.zeros(n), sides=np.zeros(n), diameter=diam, density=2600.0,
+        shape=np.zeros(n),
+        sides=np.zeros(n),
+        diameter=diam,
+        density=2600.0,
         wall_name=("bottom", "top", "left", "right"),
         wall_normal=[[0, 1], [0, -1], [1, 0], [-1, 0]],
-        wall_mode=[0, WALL_FORCE, 0, 0], wall_mass=[0, wall_mass, 0, 0], dt=dt,
-        mu_grain=0.4, mu_wall=0.0, tolerance=1e-5,
-    )  # fmt: skip
+        wall_mode=[0, WALL_FORCE, 0, 0],
+        wall_mass=[0, wall_mass, 0, 0],
+        **specs(dt=dt, mu_grain=0.4, mu_wall=0.0, tolerance=1e-5),
+    )
     data = make_data(model, x=x, y=y, wall_point=[[0, 0], [0, L + 0.01], [0, 0], [L, 0]],
                      wall_force=[0, force, 0, 0])  # fmt: skip
     return model, data

@@ -69,6 +69,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from specs import specs
 
 from cdsim.engine.contacts import KIND_NAMES
 from cdsim.engine.model import (
@@ -519,7 +520,11 @@ def hex_lattice(
 
 def _disks(diam, **kw) -> Model:
     n = len(diam)
-    return make_model(shape=np.zeros(n), sides=np.zeros(n), diameter=diam, density=DENSITY, **kw)
+    walls = {
+        k: kw.pop(k) for k in ("wall_name", "wall_normal", "wall_mode", "wall_mass") if k in kw
+    }
+    return make_model(shape=np.zeros(n), sides=np.zeros(n), diameter=diam, density=DENSITY,
+                      **walls, **specs(**kw))  # fmt: skip
 
 
 def _random_velocities(n: int, seed: int, speed: float, R: np.ndarray):
@@ -660,12 +665,19 @@ def pentagon_jam(n: int = 100, steps: int = 600, sigma: float = 1e4, seed: int =
     x, y = random_placement(diam, width, height, seed)
     ang = rng.uniform(0.0, 2.0 * math.pi / 5.0, n)
     wall_mass = 10.0 * DENSITY * 0.025 * width
-    model = make_model(shape=np.ones(n), sides=np.full(n, 5), diameter=diam, density=DENSITY,
-                       wall_name=BOX_NAMES, wall_normal=BOX_NORMALS,
-                       wall_mode=[WALL_FIXED, WALL_FORCE, WALL_FIXED, WALL_FIXED],
-                       wall_mass=[0.0, wall_mass, 0.0, 0.0], mu_grain=0.4, mu_wall=0.0,
-                       dt=1e-3, gap_recovery_time=recovery,
-                       gap_recovery_slop=slop)  # fmt: skip
+    model = make_model(
+        shape=np.ones(n),
+        sides=np.full(n, 5),
+        diameter=diam,
+        density=DENSITY,
+        wall_name=BOX_NAMES,
+        wall_normal=BOX_NORMALS,
+        wall_mode=[WALL_FIXED, WALL_FORCE, WALL_FIXED, WALL_FIXED],
+        wall_mass=[0.0, wall_mass, 0.0, 0.0],
+        **specs(
+            mu_grain=0.4, mu_wall=0.0, dt=1e-3, gap_recovery_time=recovery, gap_recovery_slop=slop
+        ),
+    )
     data = make_data(model, x=x, y=y, angle=ang, wall_point=box_points(width, height),
                      wall_force=[0.0, sigma * width, 0.0, 0.0])  # fmt: skip
     return Scene("pentagons jammed by a force wall", model, data, steps, closed=False,

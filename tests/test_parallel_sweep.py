@@ -9,6 +9,7 @@ import numba
 import numpy as np
 import pytest
 from scenes import disk_box
+from specs import specs
 
 from cdsim.engine import simulate, solver, sync
 from cdsim.engine.model import WALL_FORCE, make_data, make_model
@@ -27,13 +28,16 @@ def _dense_box(side=30, seed=4, top_force=0.0):
     gx, gy = np.meshgrid(np.arange(side), np.arange(side))
     length = side * pitch
     model = make_model(
-        shape=np.zeros(n), sides=np.zeros(n), diameter=pitch * rng.uniform(0.985, 1.0, n),
-        density=2600.0, wall_name=("bottom", "top", "left", "right"),
-        wall_normal=[[0, 1], [0, -1], [1, 0], [-1, 0]], mu_grain=0.4, mu_wall=0.4, tolerance=1e-6,
-        threads=2,
+        shape=np.zeros(n),
+        sides=np.zeros(n),
+        diameter=pitch * rng.uniform(0.985, 1.0, n),
+        density=2600.0,
+        wall_name=("bottom", "top", "left", "right"),
+        wall_normal=[[0, 1], [0, -1], [1, 0], [-1, 0]],
         wall_mode=[0, WALL_FORCE if top_force else 0, 0, WALL_FORCE if top_force else 0],
         wall_mass=[0, 5.0, 0, 5.0],
-    )  # fmt: skip
+        **specs(mu_grain=0.4, mu_wall=0.4, tolerance=1e-6, threads=2),
+    )
     data = make_data(
         model, x=(gx.ravel() + 0.5) * pitch, y=(gy.ravel() + 0.5) * pitch,
         vx=rng.normal(size=n) * 0.05, vy=rng.normal(size=n) * 0.05,

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from specs import specs
 
 from cdsim.engine import partition
 from cdsim.engine.collide_polygon import polygon_polygon
@@ -43,10 +44,14 @@ def _pentagon_on_floor(gravity=(0.0, -G), angle0=0.0, rotate=0.0):
         return (c * v[0] - s * v[1], s * v[0] + c * v[1])
 
     model = make_model(
-        shape=[1], sides=[sides], diameter=[d], density=2600.0, wall_name=("floor",),
-        wall_normal=[rot((0.0, 1.0))], gravity=rot(gravity), dt=1e-3, mu_grain=0.5,
-        mu_wall=0.5, tolerance=1e-10,
-    )  # fmt: skip
+        shape=[1],
+        sides=[sides],
+        diameter=[d],
+        density=2600.0,
+        wall_name=("floor",),
+        wall_normal=[rot((0.0, 1.0))],
+        **specs(gravity=rot(gravity), dt=1e-3, mu_grain=0.5, mu_wall=0.5, tolerance=1e-10),
+    )
     x, y = rot((0.0, apothem))
     data = make_data(model, x=[x], y=[y], angle=[flat_bottom_angle(sides) + angle0 + rotate],
                      wall_point=[[0.0, 0.0]])  # fmt: skip
@@ -66,7 +71,7 @@ def test_pentagon_resting_on_an_edge_on_a_floor():
     # tangential forces of the two points are statically indeterminate (a rigid body on two
     # points): only their resultant is fixed, zero, and each stays in its cone
     assert abs(ft.sum()) < 1e-9 * weight
-    assert np.all(np.abs(ft) <= model.mu_wall * fn * (1 + 1e-12))
+    assert np.all(np.abs(ft) <= model.friction_grain_wall * fn * (1 + 1e-12))
     assert abs(data.body_omega[0]) < 1e-9  # no rocking
     assert abs(data.body_angle[0] - flat_bottom_angle(5)) < 1e-9
 
@@ -95,10 +100,14 @@ def _polygon_stack(n_squares=4, top_pentagon=True, rotate=0.0, mu=0.5):
     c, s = math.cos(rotate), math.sin(rotate)
     pos = np.array([(c * px - s * py, s * px + c * py) for px, py in pos])
     model = make_model(
-        shape=shapes, sides=sides, diameter=diam, density=2600.0, wall_name=("floor",),
-        wall_normal=[(-s, c)], gravity=(G * s, -G * c), dt=1e-3, mu_grain=mu, mu_wall=mu,
-        tolerance=1e-12,
-    )  # fmt: skip
+        shape=shapes,
+        sides=sides,
+        diameter=diam,
+        density=2600.0,
+        wall_name=("floor",),
+        wall_normal=[(-s, c)],
+        **specs(gravity=(G * s, -G * c), dt=1e-3, mu_grain=mu, mu_wall=mu, tolerance=1e-12),
+    )
     data = make_data(model, x=pos[:, 0], y=pos[:, 1], angle=np.array(ang) + rotate,
                      wall_point=[[0.0, 0.0]])  # fmt: skip
     return model, data
@@ -142,11 +151,20 @@ def test_square_on_incline_sticks_or_slides(alpha_deg, mu):
     alpha = math.radians(alpha_deg)
     side = 0.05
     model = make_model(
-        shape=[1], sides=[4], diameter=[side * math.sqrt(2)], density=2600.0,
-        wall_name=("slope",), wall_normal=[[0.0, 1.0]],
-        gravity=(G * math.sin(alpha), -G * math.cos(alpha)), dt=1e-3, mu_grain=mu, mu_wall=mu,
-        tolerance=1e-12,
-    )  # fmt: skip
+        shape=[1],
+        sides=[4],
+        diameter=[side * math.sqrt(2)],
+        density=2600.0,
+        wall_name=("slope",),
+        wall_normal=[[0.0, 1.0]],
+        **specs(
+            gravity=(G * math.sin(alpha), -G * math.cos(alpha)),
+            dt=1e-3,
+            mu_grain=mu,
+            mu_wall=mu,
+            tolerance=1e-12,
+        ),
+    )
     data = make_data(model, x=[0.0], y=[side / 2], angle=[math.pi / 4], wall_point=[[0, 0]])
     run(model, data, 300)
     t = data.time

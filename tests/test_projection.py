@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from specs import specs
 
 from cdsim.engine.model import WALL_FORCE, make_data, make_model
 from cdsim.engine.projection import PROJECTION_SOFTNESS, projected_displacements
@@ -18,11 +19,22 @@ R = D / 2
 def _floor_disks(y, gravity, recovery_time, d=D, slop=0.0):
     n = len(y)
     model = make_model(
-        shape=np.zeros(n), sides=np.zeros(n), diameter=np.full(n, d), density=2600.0,
-        wall_name=("floor",), wall_normal=[[0.0, 1.0]], gravity=(0.0, gravity), dt=1e-3,
-        mu_grain=0.4, mu_wall=0.4, tolerance=1e-10, gap_recovery_time=recovery_time,
-        gap_recovery_slop=slop,
-    )  # fmt: skip
+        shape=np.zeros(n),
+        sides=np.zeros(n),
+        diameter=np.full(n, d),
+        density=2600.0,
+        wall_name=("floor",),
+        wall_normal=[[0.0, 1.0]],
+        **specs(
+            gravity=(0.0, gravity),
+            dt=1e-3,
+            mu_grain=0.4,
+            mu_wall=0.4,
+            tolerance=1e-10,
+            gap_recovery_time=recovery_time,
+            gap_recovery_slop=slop,
+        ),
+    )
     return model, make_data(model, x=np.zeros(n), y=np.asarray(y), wall_point=[[0.0, 0.0]])
 
 
@@ -93,14 +105,6 @@ def test_a_slop_keeps_a_shallow_point_from_being_pushed_past_it():
     assert p[0] > 0.0 and p[1] > 0.0
 
 
-def test_a_slop_must_be_non_negative_and_positional():
-    for slop, method in ((-1e-4, "position"), (1e-4, "velocity"), (float("nan"), "position")):
-        with pytest.raises(ValueError, match="gap_recovery_slop"):
-            make_model(shape=np.zeros(1), sides=np.zeros(1), diameter=np.full(1, D),
-                       density=2600.0, gap_recovery_time=0.05, gap_recovery=method,
-                       gap_recovery_slop=slop)  # fmt: skip
-
-
 def test_without_recovery_the_disk_stays_sunk():
     model, data = _floor_disks([0.9 * R], -9.81, 0.0)
     for _ in range(100):
@@ -114,9 +118,12 @@ def test_a_free_pair_separates_in_position_only():
     of mass stays put), velocities exactly zero, no kinetic energy ever."""
     g, t_rec, d = 0.002, 0.05, (0.025, 0.04)
     model = make_model(
-        shape=np.zeros(2), sides=np.zeros(2), diameter=np.array(d), density=2600.0, dt=1e-3,
-        mu_grain=0.4, tolerance=1e-12, gap_recovery_time=t_rec,
-    )  # fmt: skip
+        shape=np.zeros(2),
+        sides=np.zeros(2),
+        diameter=np.array(d),
+        density=2600.0,
+        **specs(dt=1e-3, mu_grain=0.4, tolerance=1e-12, gap_recovery_time=t_rec),
+    )
     x1 = (d[0] + d[1]) / 2 - g
     data = make_data(model, x=[0.0, x1], y=[0.0, 0.0])
     m = model.body_mass
@@ -167,10 +174,16 @@ def test_a_force_driven_wall_gives_way_by_its_mass():
     fraction f, shared between disk and wall in inverse proportion to their masses."""
     g, t_rec, mass = 0.05 * R, 0.05, 0.5
     model = make_model(
-        shape=np.zeros(1), sides=np.zeros(1), diameter=np.full(1, D), density=2600.0,
-        wall_name=("top",), wall_normal=[[0.0, -1.0]], wall_mode=[WALL_FORCE],
-        wall_mass=[mass], dt=1e-3, tolerance=1e-12, gap_recovery_time=t_rec,
-    )  # fmt: skip
+        shape=np.zeros(1),
+        sides=np.zeros(1),
+        diameter=np.full(1, D),
+        density=2600.0,
+        wall_name=("top",),
+        wall_normal=[[0.0, -1.0]],
+        wall_mode=[WALL_FORCE],
+        wall_mass=[mass],
+        **specs(dt=1e-3, tolerance=1e-12, gap_recovery_time=t_rec),
+    )
     data = make_data(model, x=[0.0], y=[0.0], wall_point=[[0.0, R - g]])
     step(model, data)
     f = model.dt / t_rec
@@ -192,7 +205,7 @@ def _cluster(seed):
     gx, gy = np.meshgrid(np.arange(side), np.arange(3))
     x = gx.ravel()[:n] * 0.026 + rng.normal(0, 0.002, n)
     y = gy.ravel()[:n] * 0.026 + rng.normal(0, 0.002, n)
-    model = make_model(shape=shape, sides=sides, diameter=diam, density=2600.0, dt=1e-3)
+    model = make_model(shape=shape, sides=sides, diameter=diam, density=2600.0, **specs(dt=1e-3))
     data = make_data(model, x=x, y=y, angle=rng.uniform(0, 2 * np.pi, n))
     return model, data
 

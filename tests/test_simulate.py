@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 from scenes import disk_box, disk_column, piston_box
+from specs import specs
 
 from cdsim.engine import simulate
 from cdsim.engine.contacts import KIND_DISK_DISK
@@ -47,10 +48,20 @@ def test_disk_on_incline_rolls_or_slides(mu, rolls):
     g = 9.81
     d = 0.05
     model = make_model(
-        shape=[0], sides=[0], diameter=[d], density=2600.0, wall_name=("slope",),
-        wall_normal=[[0.0, 1.0]], gravity=(g * math.sin(alpha), -g * math.cos(alpha)),
-        dt=1e-3, mu_grain=mu, mu_wall=mu, tolerance=1e-10,
-    )  # fmt: skip
+        shape=[0],
+        sides=[0],
+        diameter=[d],
+        density=2600.0,
+        wall_name=("slope",),
+        wall_normal=[[0.0, 1.0]],
+        **specs(
+            gravity=(g * math.sin(alpha), -g * math.cos(alpha)),
+            dt=1e-3,
+            mu_grain=mu,
+            mu_wall=mu,
+            tolerance=1e-10,
+        ),
+    )
     data = make_data(model, x=[0.0], y=[d / 2], wall_point=[[0.0, 0.0]])
     nsteps = 400
     run(model, data, nsteps)
@@ -70,8 +81,13 @@ def test_disk_on_incline_rolls_or_slides(mu, rolls):
 
 def test_head_on_impact_conserves_momentum():
     d = np.array([0.02, 0.04])
-    model = make_model(shape=[0, 0], sides=[0, 0], diameter=d, density=2600.0, dt=1e-3,
-                       mu_grain=0.4, tolerance=1e-12)  # fmt: skip
+    model = make_model(
+        shape=[0, 0],
+        sides=[0, 0],
+        diameter=d,
+        density=2600.0,
+        **specs(dt=1e-3, mu_grain=0.4, tolerance=1e-12),
+    )
     data = make_data(model, x=[0.0, 0.05], y=[0.0, 0.0], vx=[1.5, -0.5])
     p0 = np.sum(model.body_mass * data.body_vx)
     e0 = kinetic_energy(model, data)
@@ -96,7 +112,11 @@ def test_closed_box_never_gains_energy_and_respects_the_cone():
         e_prev = e
         fn, ft = contact_forces(model, data)
         assert np.all(fn >= 0.0)
-        mu = np.where(data.contacts.j[: data.contacts.count] >= 0, model.mu_grain, model.mu_wall)
+        mu = np.where(
+            data.contacts.j[: data.contacts.count] >= 0,
+            model.friction_grain_grain,
+            model.friction_grain_wall,
+        )
         assert np.all(np.abs(ft) <= mu * fn * (1 + 1e-9) + 1e-12)
         # an impact at relative speed u leaves at most (1 - theta) h u of penetration
         c = data.contacts
@@ -135,11 +155,22 @@ def _sunk_disk(recovery_time: float, sink: float, method: str = "velocity"):
     """One disk on a floor under gravity, its centre `sink` below resting height, at rest."""
     d = 0.025
     model = make_model(
-        shape=np.zeros(1), sides=np.zeros(1), diameter=np.full(1, d), density=2600.0,
-        wall_name=("floor",), wall_normal=[[0.0, 1.0]], gravity=(0.0, -9.81), dt=1e-3,
-        mu_grain=0.4, mu_wall=0.4, tolerance=1e-9, gap_recovery_time=recovery_time,
-        gap_recovery=method,
-    )  # fmt: skip
+        shape=np.zeros(1),
+        sides=np.zeros(1),
+        diameter=np.full(1, d),
+        density=2600.0,
+        wall_name=("floor",),
+        wall_normal=[[0.0, 1.0]],
+        **specs(
+            gravity=(0.0, -9.81),
+            dt=1e-3,
+            mu_grain=0.4,
+            mu_wall=0.4,
+            tolerance=1e-9,
+            gap_recovery_time=recovery_time,
+            gap_recovery=method,
+        ),
+    )
     data = make_data(model, x=[0.0], y=[d / 2 - sink], wall_point=[[0.0, 0.0]])
     return model, data
 
@@ -202,9 +233,14 @@ def test_gap_recovery_separates_a_free_pair_at_the_stated_speed():
     create, m_eff g^2 / (2 theta^2 T^2)), with momentum conserved and nothing more after."""
     d, g, t_rec = 0.025, 0.002, 0.05
     model = make_model(
-        shape=np.zeros(2), sides=np.zeros(2), diameter=np.full(2, d), density=2600.0,
-        dt=1e-3, mu_grain=0.4, tolerance=1e-12, gap_recovery_time=t_rec, gap_recovery="velocity",
-    )  # fmt: skip
+        shape=np.zeros(2),
+        sides=np.zeros(2),
+        diameter=np.full(2, d),
+        density=2600.0,
+        **specs(
+            dt=1e-3, mu_grain=0.4, tolerance=1e-12, gap_recovery_time=t_rec, gap_recovery="velocity"
+        ),
+    )
     data = make_data(model, x=[0.0, d - g], y=[0.0, 0.0])
     step(model, data)
     rel = data.body_vx[1] - data.body_vx[0]

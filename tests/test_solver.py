@@ -9,6 +9,7 @@ import functools
 
 import numpy as np
 import pytest
+from specs import specs
 
 from cdsim.engine.solver import factor_blocks, local_solve, local_solve_factored
 
@@ -117,13 +118,16 @@ def _stepped_box(n, seed, polygons, steps, force=400.0, speed=0.5):
     pitch = 0.03
     gx, gy = np.meshgrid(np.arange(side), np.arange(side))
     model = make_model(
-        shape=np.full(n, 1 if polygons else 0), sides=np.full(n, 5 if polygons else 0),
-        diameter=rng.uniform(0.02, 0.028, n), density=2600.0,
+        shape=np.full(n, 1 if polygons else 0),
+        sides=np.full(n, 5 if polygons else 0),
+        diameter=rng.uniform(0.02, 0.028, n),
+        density=2600.0,
         wall_name=("bottom", "top", "left", "right"),
         wall_normal=[[0, 1], [0, -1], [1, 0], [-1, 0]],
-        wall_mode=[0, WALL_FORCE, 0, 0], wall_mass=[0, 10.0, 0, 0], dt=1e-3,
-        mu_grain=0.4, mu_wall=0.3, tolerance=1e-5,
-    )  # fmt: skip
+        wall_mode=[0, WALL_FORCE, 0, 0],
+        wall_mass=[0, 10.0, 0, 0],
+        **specs(dt=1e-3, mu_grain=0.4, mu_wall=0.3, tolerance=1e-5),
+    )
     data = make_data(
         model, x=(gx.ravel()[:n] + 0.5) * pitch, y=(gy.ravel()[:n] + 0.5) * pitch,
         angle=rng.uniform(0, 2 * np.pi, n), vx=speed * rng.normal(size=n),
@@ -145,7 +149,7 @@ def _box(n, seed, mu_grain, mu_wall, polygons, steps, threads=1):
     from cdsim.engine import simulate
 
     model, data = _stepped_box(n, seed, polygons, steps)
-    model = dataclasses.replace(model, mu_grain=mu_grain, mu_wall=mu_wall, threads=threads)
+    model = dataclasses.replace(model, friction_grain_grain=mu_grain, friction_grain_wall=mu_wall, threads=threads)
     d = copy.deepcopy(data)
     simulate.prepare(model, d)
     return model, d
@@ -241,7 +245,7 @@ def _run_kernel(model, d, two_parts, sweeps, relax, coupled=None, norm=0):
     coupled = model.has_polygons if coupled is None else coupled
     args = (w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt, w.bias, w.mu,
             rn, rt, *v, *wv, model.wall_nx, model.wall_ny, model.wall_inv_mass, 0.0, sweeps,
-            norm, coupled, model.mu_grain > 0.0, model.mu_wall > 0.0, relax)  # fmt: skip
+            norm, coupled, model.grain_friction, model.wall_friction, relax)  # fmt: skip
     if two_parts:
         out = solver.nlgs(b, *args)
     else:

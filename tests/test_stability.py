@@ -17,6 +17,7 @@ import time
 import numpy as np
 import pytest
 import stability_scenes as ss
+from specs import specs
 
 from cdsim.engine.model import make_data, make_model
 from cdsim.engine.simulate import step
@@ -88,7 +89,7 @@ def test_monitor_flags_kinetic_energy_creation():
 
 
 def test_monitor_flags_a_slow_pump_below_the_per_step_bound():
-    model = make_model(shape=[0, 0], sides=[0, 0], diameter=[0.02, 0.02], density=2600.0)
+    model = make_model(shape=[0, 0], sides=[0, 0], diameter=[0.02, 0.02], density=2600.0, **specs())
     data = make_data(model, x=[0.0, 1.0], y=[0.0, 0.0], vx=[0.1, -0.1])
 
     def pumping_step(model, data):
@@ -144,7 +145,7 @@ def test_monitor_stops_a_run_over_its_budget():
 
 def test_monitor_passes_a_free_flight():
     # no contact, no force: nothing can go wrong, and the monitor must agree
-    model = make_model(shape=[0, 0], sides=[0, 0], diameter=[0.02, 0.02], density=2600.0)
+    model = make_model(shape=[0, 0], sides=[0, 0], diameter=[0.02, 0.02], density=2600.0, **specs())
     data = make_data(model, x=[0.0, 1.0], y=[0.0, 0.0], vx=[0.1, -0.1])
     res = ss.run_scene(ss.Scene("free", model, data, 20, closed=True))
     assert res.status == "PASS", res.message
@@ -156,8 +157,9 @@ def test_monitor_passes_a_free_flight():
 
 def test_square_overlap_is_the_minimum_translation_distance():
     side = 0.02
-    model = make_model(shape=[1, 1], sides=[4, 4], diameter=[side * math.sqrt(2)] * 2,
-                       density=2600.0)  # fmt: skip
+    model = make_model(
+        shape=[1, 1], sides=[4, 4], diameter=[side * math.sqrt(2)] * 2, density=2600.0, **specs()
+    )
     a = np.array([math.pi / 4, math.pi / 4])  # axis-aligned squares
     x = np.array([0.0, side - 0.001])
     y = np.array([0.0, 0.0003])
@@ -167,8 +169,15 @@ def test_square_overlap_is_the_minimum_translation_distance():
 
 def test_pentagon_and_disk_wall_penetrations():
     r = 0.01
-    model = make_model(shape=[1, 0], sides=[5, 0], diameter=[2 * r, 2 * r], density=2600.0,
-                       wall_name=("floor",), wall_normal=[[0.0, 1.0]])  # fmt: skip
+    model = make_model(
+        shape=[1, 0],
+        sides=[5, 0],
+        diameter=[2 * r, 2 * r],
+        density=2600.0,
+        wall_name=("floor",),
+        wall_normal=[[0.0, 1.0]],
+        **specs(),
+    )
     # pentagon with a vertex pointing down (angle -pi/2): lowest point at y - r
     x = np.array([0.0, 0.1])
     y = np.array([r - 0.002, r - 0.003])

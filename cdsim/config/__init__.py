@@ -152,6 +152,8 @@ from typing import Any
 
 import yaml
 
+from cdsim.engine.codes import GAP_RECOVERY_METHODS, NORM_NAMES, SHAPE_NAMES
+
 # --- defaults: the only place they are written --------------------------------
 DEFAULT_SEED = 0
 DEFAULT_GRAVITY = (0.0, 0.0)  # m/s^2
@@ -182,11 +184,8 @@ DEFAULT_BIAXIAL_VELOCITY = 0.01  # m/s, top wall moving down
 DEFAULT_OUTPUT_EVERY = 10  # record every n-th step
 
 # --- limits and vocabularies ---------------------------------------------------
-SHAPES = ("disk", "polygon")
 MIN_SIDES = 3
 MAX_SIDES = 32
-NORMS = ("quad", "max")
-GAP_RECOVERY_METHODS = ("position", "velocity")  # as cdsim.engine.model.GAP_RECOVERY_METHODS
 STAGE_KINDS = ("free", "isotropic", "biaxial")
 MAX_PACKING_FRACTION = 0.7  # densest loose packing the generator is asked to place
 FRACTION_SUM_TOLERANCE = 1e-6
@@ -194,7 +193,7 @@ FRACTION_SUM_TOLERANCE = 1e-6
 # positions rounded to 6 significant digits (the contract's example pentagon
 # sits 5e-7 diameters past its floor), far below any contact alert distance.
 WALL_OVERLAP_TOLERANCE = 1e-5
-GENERATED_WALL_NAMES = ("left", "right", "bottom", "top")
+BOX_WALLS = ("left", "right", "bottom", "top")  # a generated sample's walls, in this order
 # Bounds that keep a config from running away before (or instead of) a run.
 INT64_MAX = 2**63 - 1  # the engine's integers (numba int64, run-file counters)
 MAX_SAMPLE_COUNT = 1_000_000  # grains of a generated sample (the study's largest: 14400)
@@ -799,7 +798,7 @@ def _parse_bodies(value: Any, walls: tuple[WallSpec, ...]) -> tuple[BodySpec, ..
     for i, item in enumerate(_items(value, "bodies", "bodies (mappings)")):
         path = f"bodies[{i}]"
         s = _Section(item, path, BODY_KEYS)
-        shape = s.get("shape", _choice(SHAPES))
+        shape = s.get("shape", _choice(SHAPE_NAMES))
         body = BodySpec(
             shape=shape,
             sides=_parse_sides(s, shape),
@@ -823,7 +822,7 @@ def _parse_bodies(value: Any, walls: tuple[WallSpec, ...]) -> tuple[BodySpec, ..
 
 def _parse_sample(value: Any) -> SampleSpec:
     s = _Section(value, "sample", SAMPLE_KEYS)
-    shape = s.get("shape", _choice(SHAPES))
+    shape = s.get("shape", _choice(SHAPE_NAMES))
     sides = _parse_sides(s, shape)
     count = s.get("count", _SAMPLE_COUNT)
     if "size_classes" not in s.data:
@@ -915,7 +914,7 @@ def _parse_solver(top: _Section) -> SolverSpec:
         tolerance=s.get("tolerance", _POSITIVE, DEFAULT_TOLERANCE),
         max_iterations=s.get("max_iterations", _COUNT, DEFAULT_MAX_ITERATIONS),
         theta=s.get("theta", _number(0.5, 1.0), DEFAULT_THETA),
-        norm=s.get("norm", _choice(NORMS), DEFAULT_NORM),
+        norm=s.get("norm", _choice(NORM_NAMES), DEFAULT_NORM),
         alert=s.get("alert", _POSITIVE, None),
         verlet_skin=s.get("verlet_skin", _NON_NEGATIVE, None),
         relaxation=s.get(
@@ -1191,7 +1190,7 @@ def parse_config(data: Any, text: str = "", *, source: str = "") -> Config:
             raise ConfigError(
                 "walls",
                 "not allowed with sample: a generated sample makes its own four walls "
-                f"({', '.join(GENERATED_WALL_NAMES)}); walls are only allowed with bodies",
+                f"({', '.join(BOX_WALLS)}); walls are only allowed with bodies",
             )
         sample = _parse_sample(data["sample"])
     else:

@@ -5,7 +5,7 @@ Contract, as in MuJoCo's Model/Data split:
 - :class:`Model` holds the static scene: body shapes, sizes, masses and
   inertias, wall normals and drive modes, friction, gravity and solver
   parameters, plus the flags the step uses to skip work a scene does not need
-  (``has_polygons``, ``has_disks``, ``has_friction``, ``has_gravity``).
+  (``has_polygons``, ``has_disks``, ``grain_friction``, ``wall_friction``).
 - :class:`Data` holds the per-step state as flat arrays named
   ``<entity>_<attribute>``: body positions, angles and velocities, wall
   positions, velocities and imposed forces, the contacts of the last step with
@@ -21,19 +21,17 @@ only, with mass ``wall_mass``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
+from .codes import GAP_RECOVERY_METHODS, NORM_NAMES
 from .contacts import ContactBuffer
 from .shapes import SHAPE_DISK, SHAPE_POLYGON, body_area, body_inertia
 
 WALL_FIXED = 0
 WALL_VELOCITY = 1
 WALL_FORCE = 2
-
-NORM_QUAD = 0
-NORM_MAX = 1
-NORM_NAMES = ("quad", "max")
 
 
 @dataclass(frozen=True)
@@ -57,8 +55,8 @@ class Model:
     wall_mode: np.ndarray  # (nw,) int8: WALL_FIXED, WALL_VELOCITY, WALL_FORCE
     wall_inv_mass: np.ndarray  # (nw,) 1/kg, 0 unless mode is WALL_FORCE
     density: float  # kg/m^3
-    mu_grain: float  # grain-grain friction coefficient
-    mu_wall: float  # grain-wall friction coefficient
+    friction_grain_grain: float  # friction.grain_grain: Coulomb coefficient between grains
+    friction_grain_wall: float  # friction.grain_wall: between a grain and a wall
     gravity: tuple[float, float]  # m/s^2
     dt: float  # s
     theta: float  # theta-method parameter in [0.5, 1]
@@ -66,14 +64,12 @@ class Model:
     max_iterations: int  # NLGS iteration cap per step
     norm: int  # NORM_QUAD or NORM_MAX
     alert: float  # m: contact points with a predicted gap below it enter the solve
-    skin: float  # m: Verlet skin of the candidate lists
-    relaxation: float = 1.0  # NLGS relaxation factor omega in (0, 2)
-    gap_recovery_time: float = 0.0  # s: penetrations lose dt/T of themselves a step; 0: never
-    gap_recovery: str = (
-        "position"  # "position": cdsim.engine.projection; "velocity": bias in the law
-    )
-    gap_recovery_slop: float = 0.0  # m: penetration the projection leaves alone
-    threads: int = 1  # NLGS: 1 one part (solver.nlgs_one_part); 2 two parts on two threads
+    verlet_skin: float  # m: Verlet skin of the candidate lists
+    relaxation: float  # NLGS relaxation factor omega in (0, 2)
+    gap_recovery_time: float  # s: penetrations lose dt/T of themselves a step; 0: never
+    gap_recovery: str  # "position": cdsim.engine.projection; "velocity": bias in the law
+    gap_recovery_slop: float  # m: penetration the projection leaves alone
+    threads: int  # NLGS: 1 one part (solver.nlgs_one_part); 2 two parts on two threads
 
     @property
     def has_polygons(self) -> bool:
@@ -84,12 +80,14 @@ class Model:
         return self.disk_index.size > 0
 
     @property
-    def has_friction(self) -> bool:
-        return self.mu_grain > 0.0 or self.mu_wall > 0.0
+    def grain_friction(self) -> bool:
+        """Grain-grain points carry friction (the sweeps skip the tangential solve if not)."""
+        return self.friction_grain_grain > 0.0
 
     @property
-    def has_gravity(self) -> bool:
-        return self.gravity[0] != 0.0 or self.gravity[1] != 0.0
+    def wall_friction(self) -> bool:
+        """Grain-wall points carry friction."""
+        return self.friction_grain_wall > 0.0
 
 
 @dataclass
@@ -142,37 +140,55 @@ def wall_inverse_mass(mode: np.ndarray, mass: np.ndarray) -> np.ndarray:
     return np.where((mode == WALL_FORCE) & (mass > 0), 1.0 / safe, 0.0)
 
 
+class SolverSettings(Protocol):
+    """What the engine reads of the solver settings (:class:`cdsim.config.SolverSpec`).
+
+    The config schema holds every default and check; the engine takes the values as
+    they are (``alert`` and ``verlet_skin`` None: the engine picks, see make_model).
+    """
+
+    dt: float
+    theta: float
+    tolerance: float
+    max_iterations: int
+    norm: str
+    alert: float | None
+    verlet_skin: float | None
+    relaxation: float
+    threads: int
+    gap_recovery_time: float
+    gap_recovery: str
+    gap_recovery_slop: float
+
+
+class FrictionSettings(Protocol):
+    """The Coulomb coefficients (:class:`cdsim.config.Friction`)."""
+
+    grain_grain: float
+    grain_wall: float
+
+
 def make_model(
     *,
     shape: np.ndarray,
     sides: np.ndarray,
     diameter: np.ndarray,
     density: float,
+    solver: SolverSettings,
+    friction: FrictionSettings,
+    gravity: tuple[float, float],
     wall_name: tuple[str, ...] = (),
     wall_normal: np.ndarray | None = None,
     wall_mode: np.ndarray | None = None,
     wall_mass: np.ndarray | None = None,
-    mu_grain: float = 0.4,
-    mu_wall: float = 0.0,
-    gravity: tuple[float, float] = (0.0, 0.0),
-    dt: float = 1e-3,
-    theta: float = 0.5,
-    tolerance: float = 1.666e-4,
-    max_iterations: int = 10000,
-    norm: str = "quad",
-    alert: float | None = None,
-    skin: float | None = None,
-    relaxation: float = 1.0,
-    threads: int = 1,
-    gap_recovery_time: float = 0.0,
-    gap_recovery: str = "position",
-    gap_recovery_slop: float = 0.0,
 ) -> Model:
     """Build a Model from per-body shape codes, side counts and circumscribed diameters.
 
     Mass = density x area (unit thickness), inertia from :mod:`cdsim.engine.shapes`.
-    Default alert distance: 0.1 x the smallest radius; default Verlet skin:
-    0.5 x the smallest radius.
+    ``solver`` and ``friction`` are the parsed config sections (or anything with their
+    attributes), taken as validated there; a scene without walls passes none. With
+    ``solver.alert`` None the alert distance is 0.1 x the smallest radius, with
+    ``solver.verlet_skin`` None the skin is 0.5 x the smallest radius.
     """
     shape = np.ascontiguousarray(shape, dtype=np.int8)
     sides = np.ascontiguousarray(sides, dtype=np.int32)
@@ -217,21 +233,21 @@ def make_model(
         wall_mode=mode,
         wall_inv_mass=inv_wmass,
         density=float(density),
-        mu_grain=float(mu_grain),
-        mu_wall=float(mu_wall),
+        friction_grain_grain=float(friction.grain_grain),
+        friction_grain_wall=float(friction.grain_wall),
         gravity=(float(gravity[0]), float(gravity[1])),
-        dt=float(dt),
-        theta=float(theta),
-        tolerance=float(tolerance),
-        max_iterations=int(max_iterations),
-        norm=NORM_NAMES.index(norm),
-        alert=float(alert) if alert is not None else 0.1 * rmin,
-        skin=float(skin) if skin is not None else 0.5 * rmin,
-        relaxation=float(relaxation),
-        gap_recovery_time=float(gap_recovery_time),
-        gap_recovery=_recovery_method(gap_recovery),
-        gap_recovery_slop=_recovery_slop(gap_recovery_slop, gap_recovery),
-        threads=int(threads),
+        dt=float(solver.dt),
+        theta=float(solver.theta),
+        tolerance=float(solver.tolerance),
+        max_iterations=int(solver.max_iterations),
+        norm=NORM_NAMES.index(solver.norm),
+        alert=float(solver.alert) if solver.alert is not None else 0.1 * rmin,
+        verlet_skin=float(solver.verlet_skin) if solver.verlet_skin is not None else 0.5 * rmin,
+        relaxation=float(solver.relaxation),
+        gap_recovery_time=float(solver.gap_recovery_time),
+        gap_recovery=GAP_RECOVERY_METHODS[GAP_RECOVERY_METHODS.index(solver.gap_recovery)],
+        gap_recovery_slop=float(solver.gap_recovery_slop),
+        threads=int(solver.threads),
     )
 
 
@@ -284,24 +300,3 @@ def make_data(
         wall_force=arr(wall_force, nw),
         wall_reaction=np.zeros((nw, 2)),
     )
-
-
-GAP_RECOVERY_METHODS = ("position", "velocity")
-
-
-def _recovery_method(method: str) -> str:
-    if method not in GAP_RECOVERY_METHODS:
-        raise ValueError(f"gap_recovery must be one of {GAP_RECOVERY_METHODS}, not {method!r}")
-    return method
-
-
-def _recovery_slop(slop: float, method: str) -> float:
-    """The projection's slop (m): >= 0, and only with the position method."""
-    slop = float(slop)
-    if not slop >= 0.0:
-        raise ValueError(f"gap_recovery_slop must be >= 0 (m), not {slop!r}")
-    if slop > 0.0 and method != "position":
-        raise ValueError(
-            f"gap_recovery_slop applies to gap_recovery 'position' only, not {method!r}"
-        )
-    return slop

@@ -14,10 +14,9 @@ import math
 import numpy as np
 
 from . import jit
+from .codes import SHAPE_DISK, SHAPE_NAMES, SHAPE_POLYGON
 
-SHAPE_DISK = 0
-SHAPE_POLYGON = 1
-SHAPE_NAMES = ("disk", "polygon")
+__all__ = ["SHAPE_DISK", "SHAPE_NAMES", "SHAPE_POLYGON"]
 
 
 def disk_area(radius: float) -> float:

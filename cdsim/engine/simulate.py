@@ -120,7 +120,7 @@ def refresh_lists(model: Model, data: Data, alert: float, force: bool = False) -
         moved = partition.max_displacement(data.body_x, data.body_y, data.list_x, data.list_y)
         if moved <= 0.5 * (data.list_margin - alert):
             return False
-    margin = alert + model.skin
+    margin = alert + model.verlet_skin
     pairs = partition.build_pairs(data.body_x, data.body_y, model.body_radius, margin)
     poly = model.body_shape.astype(bool)
     pi, pj = poly[pairs[0]], poly[pairs[1]]
@@ -277,7 +277,8 @@ def prepare(model: Model, data: Data) -> None:
     solver.prepare(
         nc, work.order, buf.i, buf.j, buf.x, buf.y, buf.nx, buf.ny, buf.gap,
         data.body_x, data.body_y, model.body_inv_mass, model.body_inv_inertia,
-        model.wall_nx, model.wall_ny, model.wall_inv_mass, model.mu_grain, model.mu_wall,
+        model.wall_nx, model.wall_ny, model.wall_inv_mass, model.friction_grain_grain,
+        model.friction_grain_wall,
         1.0 / (model.theta * model.dt), _recovery_scale(model), work.local,
         not model.has_polygons,
         work.i, work.j, work.nx, work.ny, work.cni, work.cti, work.cnj, work.ctj, work.wnn,
@@ -430,13 +431,13 @@ def solve(model: Model, data: Data) -> None:
         it, res, ok = kernel(
             b, *args_c[1:], work.wnn, work.wtt, work.wnt, work.bias, work.mu, work.rn, work.rt,
             *args_v, *args_w, model.tolerance, model.max_iterations, model.norm,
-            model.has_polygons, model.mu_grain > 0.0, model.mu_wall > 0.0, model.relaxation,
+            model.has_polygons, model.grain_friction, model.wall_friction, model.relaxation,
         )  # fmt: skip
     else:  # one part: grain-grain points [0, b[1]), then every wall point
         it, res, ok = solver.nlgs_one_part(
             nc, b[1], *args_c[1:], work.wnn, work.wtt, work.wnt, work.bias, work.mu, work.rn,
             work.rt, *args_v, *args_w, model.tolerance, model.max_iterations, model.norm,
-            model.has_polygons, model.mu_grain > 0.0, model.mu_wall > 0.0, model.relaxation,
+            model.has_polygons, model.grain_friction, model.wall_friction, model.relaxation,
         )  # fmt: skip
     _scatter_bodies(data, work, args_v)
     data.iterations = int(it)

@@ -55,7 +55,6 @@ from cdsim.engine.model import WALL_FIXED, WALL_FORCE, WALL_VELOCITY, Data, Mode
 from cdsim.engine.simulate import kinetic_energy, step
 
 LEFT, RIGHT, BOTTOM, TOP = 0, 1, 2, 3
-BOX_WALLS = ("left", "right", "bottom", "top")
 BOX_NORMALS = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0))
 QUASI_STATIC_LIMIT = 1e-3
 PHASE1_STRESS = 0.9  # isotropic default: stress control once both moving walls carry this x sigma0

@@ -14,7 +14,8 @@ from cdsim.engine import jit
 def prepare(
     n_c, order, c_i, c_j, c_x, c_y, c_nx, c_ny, c_gap,
     body_x, body_y, inv_mass, inv_inertia,
-    wall_nx, wall_ny, wall_inv_mass, mu_grain, mu_wall, gap_scale, recovery_scale, local,
+    wall_nx, wall_ny, wall_inv_mass, friction_grain_grain, friction_grain_wall, gap_scale,
+    recovery_scale, local,
     disks, out_i, out_j, out_nx, out_ny, out_cni, out_cti, out_cnj, out_ctj, out_wnn, out_wtt,
     out_wnt, out_bias, out_mu,
 ):  # fmt: skip
@@ -59,7 +60,7 @@ def prepare(
             wnn += mj + ij * cnj * cnj
             wtt += mj + ij * ctj * ctj
             wnt += ij * cnj * ctj
-            out_mu[q] = mu_grain
+            out_mu[q] = friction_grain_grain
         else:
             w = -1 - j
             cnj = 0.0
@@ -70,7 +71,7 @@ def prepare(
             wnn += m * dn * dn
             wtt += m * dt * dt
             wnt += m * dn * dt
-            out_mu[q] = mu_wall
+            out_mu[q] = friction_grain_wall
         out_i[q] = local[i]
         out_j[q] = local[j] if j >= 0 else j
         out_nx[q] = nx

@@ -1,0 +1,18 @@
+"""The engine's words and their codes: the one list of each, which the config schema checks against.
+
+Contract: a word's code is its index in its tuple (``SHAPE_NAMES[SHAPE_POLYGON] ==
+"polygon"``). Plain constants, no numba, so :mod:`cdsim.config` can import them
+without compiling anything.
+"""
+
+from __future__ import annotations
+
+SHAPE_DISK = 0
+SHAPE_POLYGON = 1
+SHAPE_NAMES = ("disk", "polygon")  # body_shape codes
+
+NORM_QUAD = 0
+NORM_MAX = 1
+NORM_NAMES = ("quad", "max")  # solver.norm: the NLGS convergence norm
+
+GAP_RECOVERY_METHODS = ("position", "velocity")  # solver.gap_recovery: how T acts
