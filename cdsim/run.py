@@ -33,28 +33,21 @@ import signal
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from cdsim.config import BOX_WALLS, Config, config_hash
+from cdsim.config import Config, config_hash
 from cdsim.engine import jit
 from cdsim.engine.contacts import KIND_NAMES
 from cdsim.engine.model import (
-    WALL_FIXED,
-    WALL_FORCE,
-    WALL_VELOCITY,
     Data,
     Model,
-    make_data,
-    make_model,
 )
 from cdsim.engine.shapes import SHAPE_NAMES, body_area
 from cdsim.engine.simulate import contact_forces
-from cdsim.protocol.generate import generate_sample
+from cdsim.protocol.scene import build_scene, engine_state, restore_state
 from cdsim.protocol.stages import (
-    BOX_NORMALS,
     Progress,
     StageState,
     run_stage,
@@ -73,97 +66,7 @@ UNITS = {
 INERTIA_FORM = "I = (de1/dt) <d> sqrt(rho/p) (GDR MiDi; <d> mean diameter by number)"
 BAR_STEPS = 1000  # a progress bar's resolution (0.1 % of a stage)
 COMPILE_SECONDS = 60  # a first run's compilation, scripts/bench_first_run.py (README.md)
-WALL_MASS_FACTOR = 10.0  # auto wall mass: 10 x density x side length x <d>
 # cdsim.config parses the YAML; run files store its text as given.
-
-
-@dataclass
-class Scene:
-    """A built scene: the base model (walls as configured) and the initial state."""
-
-    model: Model
-    data: Data
-    wall_mass: np.ndarray  # kg, the masses box stages give their force-driven walls
-    loose_solid_fraction: float
-    mean_diameter: float  # m, by number
-    initial: dict | None = None  # where a run started from another run's record began
-
-
-def _initial_scene(config: Config, common: dict) -> Scene:
-    """The scene of a config with ``initial:``: the source's grains, the record's state."""
-    from cdsim.protocol.initial import load_initial
-
-    start = load_initial(config)
-    model = make_model(shape=start.body_shape, sides=start.body_sides,
-                       diameter=start.body_diameter, wall_name=BOX_WALLS,
-                       wall_normal=BOX_NORMALS, **common)  # fmt: skip
-    data = make_data(model, x=start.state["body_x"], y=start.state["body_y"],
-                     wall_point=np.zeros((4, 2)))  # fmt: skip
-    restore_state(data, start.state)  # its stage progress is the source's: not kept
-    return Scene(model, data, start.wall_mass, start.loose_solid_fraction,
-                 start.mean_diameter, start.provenance)  # fmt: skip
-
-
-def build_scene(config: Config) -> Scene:
-    """Model and initial Data of a config (explicit bodies or a generated sample)."""
-    common = dict(density=config.density, solver=config.solver, friction=config.friction,
-                  gravity=config.gravity)  # fmt: skip
-    if config.initial is not None:
-        return _initial_scene(config, common)
-    if config.sample is not None:
-        sp = config.sample
-        s = generate_sample(
-            shape=sp.shape, sides=sp.sides, count=sp.count,
-            diameters=[c.diameter for c in sp.size_classes],
-            fractions=[c.fraction for c in sp.size_classes], aspect_ratio=sp.aspect_ratio,
-            packing_fraction=sp.packing_fraction, seed=config.seed, angle=sp.angle,
-        )  # fmt: skip
-        model = make_model(shape=s.shape, sides=s.sides, diameter=s.diameter,
-                           wall_name=BOX_WALLS, wall_normal=BOX_NORMALS, **common)  # fmt: skip
-        data = make_data(model, x=s.x, y=s.y, angle=s.angle,
-                         wall_point=[[0, 0], [s.width, 0], [0, 0], [0, s.height]])  # fmt: skip
-        dmean = float(np.mean(s.diameter))
-        if sp.wall_mass is None:
-            sides = np.array([s.height, s.height, s.width, s.width])
-            wall_mass = WALL_MASS_FACTOR * config.density * dmean * sides
-        else:
-            wall_mass = np.full(4, float(sp.wall_mass))
-        return Scene(model, data, wall_mass, s.solid_fraction, dmean)
-    bodies = config.bodies
-    shape = np.array([SHAPE_NAMES.index(b.shape) for b in bodies], np.int8)
-    walls = config.walls
-    modes, masses, vel, force = [], [], [], []
-    for w in walls:
-        if w.drive is None:
-            modes.append(WALL_FIXED)
-            masses.append(0.0)
-            vel.append((0.0, 0.0))
-            force.append(0.0)
-        elif w.drive.force is not None:
-            modes.append(WALL_FORCE)
-            masses.append(w.mass)
-            vel.append((0.0, 0.0))
-            force.append(w.drive.force)
-        else:
-            modes.append(WALL_VELOCITY)
-            masses.append(0.0)
-            vel.append(w.drive.velocity)
-            force.append(0.0)
-    model = make_model(
-        shape=shape, sides=[b.sides for b in bodies], diameter=[b.diameter for b in bodies],
-        wall_name=tuple(w.name for w in walls),
-        wall_normal=np.array([w.normal for w in walls]).reshape(-1, 2),
-        wall_mode=modes, wall_mass=masses, **common,
-    )  # fmt: skip
-    data = make_data(
-        model, x=[b.position[0] for b in bodies], y=[b.position[1] for b in bodies],
-        angle=[b.angle for b in bodies], vx=[b.velocity[0] for b in bodies],
-        vy=[b.velocity[1] for b in bodies], omega=[b.omega for b in bodies],
-        wall_point=np.array([w.point for w in walls]).reshape(-1, 2),
-        wall_velocity=np.array(vel).reshape(-1, 2), wall_force=force,
-    )  # fmt: skip
-    return Scene(model, data, np.asarray(masses, float), float("nan"),
-                 float(np.mean([b.diameter for b in bodies])))  # fmt: skip
 
 
 # --- record content ------------------------------------------------------------------
@@ -211,48 +114,6 @@ def wall_table(model: Model, data: Data) -> dict[str, np.ndarray]:
         "fx": data.wall_reaction[:, 0].copy(), "fy": data.wall_reaction[:, 1].copy(),
         "vx": data.wall_vx.copy(), "vy": data.wall_vy.copy(), "force": data.wall_force.copy(),
     }  # fmt: skip
-
-
-STATE_ARRAYS = ("body_x", "body_y", "body_angle", "body_vx", "body_vy", "body_omega",
-                "wall_px", "wall_py", "wall_vx", "wall_vy", "wall_force", "contact_key",
-                "contact_rn", "contact_rt", "contact_rp")  # fmt: skip
-# saved later than the others: a state written before it existed resumes with zeros
-STATE_ADDITIONS = {"contact_rp": "contact_key"}
-
-
-def engine_state(data: Data, stage: StageState) -> dict[str, np.ndarray]:
-    """Everything a resumed run needs to continue bit for bit."""
-    st = {name: np.asarray(getattr(data, name)).copy() for name in STATE_ARRAYS}
-    st["wall_reaction"] = data.wall_reaction.reshape(-1).copy()
-    st["clock"] = np.array([data.time, stage.start_time, stage.h0, stage.l0], np.float64)
-    st["counters"] = np.array(
-        [data.step, stage.index, stage.steps, stage.ok_checks, int(stage.done), stage.phase,
-         stage.load_steps],
-        np.int64,
-    )  # fmt: skip
-    st["stage_loads"] = np.asarray(stage.load_sum, np.float64).copy()
-    return st
-
-
-def restore_state(data: Data, st: dict[str, np.ndarray]) -> StageState:
-    """Load a saved engine state into data; returns the stage progress."""
-    for name in STATE_ARRAYS:
-        if name not in st and name in STATE_ADDITIONS:  # zeros, one per entry of its partner
-            setattr(data, name, np.zeros(np.asarray(st[STATE_ADDITIONS[name]]).size))
-            continue
-        setattr(data, name, np.array(st[name], dtype=getattr(data, name).dtype))
-    data.wall_reaction = np.array(st["wall_reaction"], float).reshape(-1, 2)
-    data.time = float(st["clock"][0])
-    c = st["counters"]
-    data.step = int(c[0])
-    data.list_valid = False
-    # states written before the check averaged the wall loads: none summed yet
-    loads = np.array(st["stage_loads"], np.float64) if "stage_loads" in st else np.zeros(4)
-    return StageState(
-        index=int(c[1]), steps=int(c[2]), start_time=float(st["clock"][1]), ok_checks=int(c[3]),
-        h0=float(st["clock"][2]), l0=float(st["clock"][3]), done=bool(c[4]), phase=int(c[5]),
-        load_sum=loads, load_steps=int(c[6]) if c.size > 6 else 0,
-    )  # fmt: skip
 
 
 def step_row(p: Progress, stage_index: int, checks: dict | None = None) -> dict:

@@ -46,8 +46,6 @@ complete members and resumes the others bit for bit (tests/test_sweep.py).
 from __future__ import annotations
 
 import copy
-import csv
-import io
 import itertools
 import json
 import logging
@@ -66,23 +64,12 @@ from typing import Any
 import yaml
 
 from cdsim.config import ConfigError, load_yaml, parse_config
+from cdsim.io.files import atomic_write
+from cdsim.io.manifest import MANIFEST_COLUMNS, read_manifest, write_manifest
 
 SWEEP_KEYS = ("base", "name", "set", "grid", "settings", "replicas")
 REPLICA_KEYS = ("count", "seeds", "perturb")
 MAX_MEMBERS = 100_000
-MANIFEST_COLUMNS = (
-    "member",
-    "setting",
-    "replica",
-    "seed",
-    "status",
-    "attempts",
-    "run_seconds",
-    "cpu_seconds",
-    "run_file",
-    "config",
-    "error",
-)
 # exit statuses of `cdsim run` a retry cannot change: 2 an invalid config or unusable
 # run file, 130 interrupted (the sweep itself was stopped)
 NOT_RETRIED = (2, 130)
@@ -349,7 +336,6 @@ def _journal(run_path: Path) -> Path:
 
 
 def _atomic_text(path: Path, text: str) -> None:
-    from cdsim.analysis import atomic_write
 
     atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
 
@@ -368,24 +354,6 @@ def _member_config_text(sweep: Sweep, member: Member, members_dir: Path) -> str:
         f"seed {member.seed}\n"
     )
     return head + yaml.safe_dump(cfg, sort_keys=False)
-
-
-def read_manifest(outdir: str | os.PathLike) -> list[dict]:
-    """Rows of ``DIR/manifest.csv`` (empty if there is none)."""
-    path = Path(outdir) / "manifest.csv"
-    if not path.exists():
-        return []
-    with path.open(newline="", encoding="utf-8") as f:
-        return list(csv.DictReader(f))
-
-
-def _write_manifest(outdir: Path, rows: dict[str, dict]) -> None:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=list(MANIFEST_COLUMNS))
-    w.writeheader()
-    for mid in sorted(rows):
-        w.writerow({k: rows[mid].get(k, "") for k in MANIFEST_COLUMNS})
-    _atomic_text(outdir / "manifest.csv", buf.getvalue())
 
 
 def prepare(sweep: Sweep, outdir: str | os.PathLike, skip_invalid: bool = False) -> dict:
@@ -437,7 +405,7 @@ def prepare(sweep: Sweep, outdir: str | os.PathLike, skip_invalid: bool = False)
         "perturb": sweep.perturb, "members": len(sweep.members),
     }  # fmt: skip
     _atomic_text(out / "sweep.json", json.dumps(info, indent=1, default=str) + "\n")
-    _write_manifest(out, rows)
+    write_manifest(out, rows)
     return rows
 
 
@@ -565,7 +533,7 @@ def run_sweep(
             except Exception as exc:  # the worker died or could not run the task
                 res = {"status": "failed", "attempts": 1, "error": f"{type(exc).__name__}: {exc}"}
             rows[m.id].update({c: res.get(c, "") for c in MANIFEST_COLUMNS if c in res})
-            _write_manifest(out, rows)
+            write_manifest(out, rows)
             elapsed = time.perf_counter() - t0
             eta = elapsed / k * (len(todo) - k)
             note = f" ({res.get('error', '')})" if res["status"] != "complete" else ""

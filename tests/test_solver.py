@@ -149,7 +149,9 @@ def _box(n, seed, mu_grain, mu_wall, polygons, steps, threads=1):
     from cdsim.engine import simulate
 
     model, data = _stepped_box(n, seed, polygons, steps)
-    model = dataclasses.replace(model, friction_grain_grain=mu_grain, friction_grain_wall=mu_wall, threads=threads)
+    model = dataclasses.replace(
+        model, friction_grain_grain=mu_grain, friction_grain_wall=mu_wall, threads=threads
+    )
     d = copy.deepcopy(data)
     simulate.prepare(model, d)
     return model, d

@@ -7,8 +7,8 @@ The analysis reads run files and tables only: it never imports
 object :func:`cdsim.read_run` returns or a :class:`TableRun` (``steps``,
 ``contacts(k)``, ``bodies(k)``, ``walls(k)``, ``config``: the parsed config
 stored in the run file, a dict); the tables' columns are those of
-``docs/contract.md``. (:mod:`cdsim.analysis.ensemble` reads a sweep directory's
-manifest through :mod:`cdsim.sweep`, which does import :mod:`cdsim.config`.)
+``docs/contract.md``; :mod:`cdsim.analysis.ensemble` reads a sweep directory's
+manifest with :mod:`cdsim.io.manifest` (tests/test_layout.py holds the package to this).
 Compression positive for stresses and for the strains e1, e2; the volumetric
 strain dilation positive (``docs/protocol.md``).
 
@@ -25,7 +25,8 @@ Modules, by job:
   :func:`summary_table`.
 - :mod:`cdsim.analysis.tables`: the CSV files of ``cdsim analyze``
   (:func:`analyze_run`, :func:`analyze_file`), their column documentation
-  (``COLUMNS_DOC``, written as columns.md) and :func:`atomic_write`.
+  (``COLUMNS_DOC``, written as columns.md); files are written with
+  :func:`cdsim.io.files.atomic_write` (re-exported here).
 - :mod:`cdsim.analysis.tablerun`: :class:`TableRun`, a run held in memory.
 - on top of these, imported on demand: :mod:`~cdsim.analysis.figures`,
   :mod:`~cdsim.analysis.movie`, :mod:`~cdsim.analysis.ensemble`,

@@ -120,7 +120,7 @@ def analyze_sweep(
 ) -> list[Path]:
     """Write members.csv, ensemble.csv, ensemble_curves.csv and figures; returns paths."""
     from cdsim.analysis import atomic_write
-    from cdsim.sweep import read_manifest
+    from cdsim.io.manifest import read_manifest
 
     out = Path(outdir)
     rows = read_manifest(out)

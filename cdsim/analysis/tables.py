@@ -12,9 +12,9 @@ a :class:`~cdsim.analysis.tablerun.TableRun`) to ``curves.csv``
 (:data:`COLUMNS_DOC`, every column documented). Floats are written with
 ``%.10g``, without the index. A run whose records hold non-finite values is
 refused before anything is written; everything is computed first, then each
-file is written by :func:`atomic_write` (a temporary file beside it, renamed
-into place), so no half-written table remains. :func:`atomic_write` is also
-how the figures, movies, VTK files, ensembles and sweeps write their files.
+file is written by :func:`cdsim.io.files.atomic_write` (a temporary file beside it,
+renamed into place), so no half-written table remains; the figures, movies, VTK
+files, ensembles and sweeps write theirs with it too.
 :func:`analyze_file` reads a run file and analyses it into
 :func:`default_outdir`.
 """
@@ -22,7 +22,6 @@ how the figures, movies, VTK files, ensembles and sweeps write their files.
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -31,6 +30,7 @@ import pandas as pd
 
 from cdsim.analysis.measures import NBINS, force_pdf_table, polar_table
 from cdsim.analysis.run_curves import select_records, summary_table
+from cdsim.io.files import atomic_write
 
 COLUMNS_DOC = """\
 # Columns of the analysis tables
@@ -165,26 +165,6 @@ stage), `last` (last record). A record may appear under several labels.
 | count | contacts in the bin |
 | n_total | force-carrying grain-grain contacts of the record |
 """
-
-
-def atomic_write(path: Path, write: Callable[[str], None]) -> None:
-    """Call write(tmp) on a temporary file beside ``path`` then os.replace it into place.
-
-    The file gets the mode a plain ``open()`` would give it (0o666 less the umask;
-    mkstemp's own is 0o600): tests/test_outputs.py.
-    """
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        umask = os.umask(0o022)  # read it: os.umask sets and returns the old value
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _csv(df: pd.DataFrame) -> Callable[[str], None]:

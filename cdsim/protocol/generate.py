@@ -26,7 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cdsim.config import Config
 from cdsim.engine.shapes import SHAPE_DISK, SHAPE_POLYGON, body_area
+
+WALL_MASS_FACTOR = 10.0  # auto wall mass: 10 x density x side length x <d>
 
 
 @dataclass(frozen=True)
@@ -115,3 +118,27 @@ def generate_sample(
         height=height,
         solid_fraction=float(area.sum() / (width * height)),
     )
+
+
+def config_sample(config: Config) -> Sample:
+    """The generated sample of a config with ``sample:`` (seeded by ``config.seed``)."""
+    sp = config.sample
+    return generate_sample(
+        shape=sp.shape, sides=sp.sides, count=sp.count,
+        diameters=[c.diameter for c in sp.size_classes],
+        fractions=[c.fraction for c in sp.size_classes], aspect_ratio=sp.aspect_ratio,
+        packing_fraction=sp.packing_fraction, seed=config.seed, angle=sp.angle,
+    )  # fmt: skip
+
+
+def box_wall_mass(config: Config, sample: Sample) -> np.ndarray:
+    """(4,) kg: the masses of the box's walls (left, right, bottom, top) in box stages.
+
+    ``sample.wall_mass`` if given, else auto: WALL_MASS_FACTOR x density x the wall's
+    length x the mean diameter by number (of the generated, loose box).
+    """
+    if config.sample.wall_mass is not None:
+        return np.full(4, float(config.sample.wall_mass))
+    dmean = float(np.mean(sample.diameter))
+    sides = np.array([sample.height, sample.height, sample.width, sample.width])
+    return WALL_MASS_FACTOR * config.density * dmean * sides

@@ -42,7 +42,7 @@ class InitialStart:
     body_shape: np.ndarray  # int8 codes (cdsim.engine.shapes)
     body_sides: np.ndarray
     body_diameter: np.ndarray  # m
-    state: dict[str, np.ndarray]  # the record's engine state (cdsim.run.engine_state)
+    state: dict[str, np.ndarray]  # the record's engine state (cdsim.protocol.scene.engine_state)
     wall_mass: np.ndarray  # (4,) kg, the masses box stages give their force-driven walls
     mean_diameter: float  # m, by number
     loose_solid_fraction: float  # of the source run's generated sample
@@ -87,10 +87,11 @@ def _source_wall_mass(run) -> np.ndarray:  # noqa: ANN001
     """The wall masses the source run's box stages used."""
     if "wall_mass" in run.meta:
         return np.asarray(run.meta["wall_mass"], float)
-    # a run file written before meta held them: rebuild the source scene
-    from cdsim.run import build_scene
+    # a run file written before meta held them: the source config's generated box
+    from cdsim.protocol.generate import box_wall_mass, config_sample
 
-    return np.asarray(build_scene(parse_text(run.config_text)).wall_mass, float)
+    source = parse_text(run.config_text)
+    return box_wall_mass(source, config_sample(source))
 
 
 def load_initial(config: Config) -> InitialStart:

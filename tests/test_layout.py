@@ -1,0 +1,117 @@
+"""The import contract of the packages: each layer imports only the layers below it.
+
+    engine    -> nothing else of cdsim (the numerics know no config, files or protocol)
+    config    -> engine.codes only (the word lists the schema checks against)
+    io        -> nothing else of cdsim (run files are read without the engine)
+    analysis  -> io (it reads tables; never the engine's kernels, the config or the protocol)
+    protocol  -> engine, config, io
+    run, sweep, cli (the top) -> anything
+
+Every import in every module counts, at module level or inside a function, absolute
+or relative; and the module graph has no cycle (a lazy import does not excuse one).
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent / "cdsim"
+
+ALLOWED = {
+    "engine": {"engine"},
+    "config": {"config", "engine.codes"},
+    "io": {"io"},
+    "analysis": {"analysis", "io"},
+    "protocol": {"protocol", "engine", "config", "io"},
+}
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(ROOT.parent).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _imports(path: Path, name: str | None = None) -> set[str]:
+    """The cdsim modules a file imports (dotted, 'cdsim.' included); ``name``: its module."""
+    name = name or _module_name(path)
+    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names if a.name.split(".")[0] == "cdsim")
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - (node.level - 1)]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            if mod.split(".")[0] != "cdsim":
+                continue
+            out.add(mod)
+            for a in node.names:  # `from cdsim.engine import solver` imports a module
+                if (ROOT.parent / (mod + "." + a.name).replace(".", "/")).exists() or (
+                    ROOT.parent / ((mod + "." + a.name).replace(".", "/") + ".py")
+                ).exists():
+                    out.add(f"{mod}.{a.name}")
+    return out
+
+
+MODULES = {_module_name(p): p for p in sorted(ROOT.rglob("*.py"))}
+
+
+def _layer(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 and parts[1] in ALLOWED else "top"
+
+
+def _allowed(layer: str, target: str) -> bool:
+    rest = target.split(".", 1)[1] if "." in target else ""
+    if not rest:  # `cdsim` itself: its __init__ (read_run, __version__) is io-level
+        return layer in ("top", "analysis", "io")
+    return any(rest == a or rest.startswith(a + ".") for a in ALLOWED[layer])
+
+
+@pytest.mark.parametrize("module", [m for m in MODULES if _layer(m) != "top"])
+def test_each_layer_imports_only_the_layers_below(module):
+    layer = _layer(module)
+    bad = sorted(t for t in _imports(MODULES[module]) if not _allowed(layer, t))
+    assert not bad, f"{module} ({layer}) imports {bad}; allowed: {sorted(ALLOWED[layer])}"
+
+
+def test_the_module_graph_has_no_cycle():
+    graph = {m: {t for t in _imports(p) if t in MODULES and t != m} for m, p in MODULES.items()}
+    # a package's __init__ re-exporting its own modules is not a cycle with them
+    for m in graph:
+        graph[m] = {t for t in graph[m] if not (MODULES[t].name == "__init__.py"
+                                                 and m.startswith(t + "."))}  # fmt: skip
+    state: dict[str, int] = {}
+
+    def visit(m: str, path: list[str]) -> None:
+        state[m] = 1
+        for t in sorted(graph[m]):
+            if state.get(t) == 1:
+                raise AssertionError("import cycle: " + " -> ".join(path + [m, t]))
+            if t not in state:
+                visit(t, path + [m])
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [])
+
+
+def test_the_contract_catches_a_forbidden_import(tmp_path):
+    """The checker itself can fail: an engine module importing the config is caught."""
+    f = tmp_path / "x.py"
+    f.write_text("from cdsim.config import SolverSpec\nfrom . import jit\n")
+    found = _imports(f, "cdsim.engine.x")
+    assert "cdsim.config" in found and "cdsim.engine.jit" in found
+    assert not _allowed("engine", "cdsim.config") and _allowed("engine", "cdsim.engine.jit")
+    assert not _allowed("analysis", "cdsim.engine.solver") and _allowed("analysis", "cdsim.io")
