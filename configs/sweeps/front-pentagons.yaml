@@ -3,8 +3,9 @@
 # sheared to eq 0.3, per solver setting, a record every 0.1 s. Two series: the time step at
 # the base tolerance (reference: the smallest dt, 5e-4) and the tolerance and iteration cap at
 # the base dt (reference: the smallest tolerance, 5e-5); scripts/front.py. The study's
-# dt 2e-4 with tolerance 1e-5 is not a usable reference here: at 400 grains its steps stop at
-# the 2000-iteration cap with the norm stalled near 1.05e-5 (82 % of S1's steps).
+# dt 2e-4 with tolerance 1e-5 is not a usable reference here: over the first second of this
+# shear 73 % (S1) and 82 % (S2) of its steps stop at the 2000-iteration cap, the capped steps'
+# norm at a median 2.3e-5 / 2.8e-5 (scripts/reference_convergence.py --duration 1.0).
 # make front; BENCHMARKS.md, "Run time against error".
 base: bases/pentagons-shear-from.yaml
 set:
