@@ -25,9 +25,11 @@ non-finite numbers (a run that blew up) before analysis uses them.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import zlib
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -329,19 +331,33 @@ def _open_source(path: Path) -> _Source:
     if f is None:
         try:
             f, header, entries = _open_left_open(path)
-        except (OSError, KeyError, ValueError, TypeError) as exc:
-            raise RunFileError(f"{path}: truncated or unreadable run file ({exc})") from exc
-    try:
+        except UNREADABLE as exc:
+            raise _unreadable(path, exc) from exc
+    with _closed_on_error(path, f.close):
         _check_root(path, f)
         if not clean:
             return _JournalSource(path, f, header, entries)
         return _H5Source(path, f)
+
+
+UNREADABLE = (OSError, KeyError, ValueError, TypeError)  # what a torn or foreign file raises
+
+
+def _unreadable(path: Path, exc: BaseException) -> RunFileError:
+    return RunFileError(f"{path}: truncated or unreadable run file ({exc})")
+
+
+@contextlib.contextmanager
+def _closed_on_error(path: Path, close: Callable[[], None]) -> Iterator[None]:
+    """Run the block; on an error call ``close`` and raise a RunFileError naming ``path``."""
+    try:
+        yield
     except RunFileError:
-        f.close()
+        close()
         raise
-    except (OSError, KeyError, ValueError, TypeError) as exc:
-        f.close()
-        raise RunFileError(f"{path}: truncated or unreadable run file ({exc})") from exc
+    except UNREADABLE as exc:
+        close()
+        raise _unreadable(path, exc) from exc
 
 
 # --------------------------------------------------------------------------- reader
@@ -358,7 +374,7 @@ class Run:
         self.path = Path(path)
         src = _open_source(self.path)
         self._src = src
-        try:
+        with _closed_on_error(self.path, src.close):
             f = src.f
             self.attrs: dict[str, Any] = {k: _attr_value(v) for k, v in f.attrs.items()}
             self.meta: dict[str, Any] = json.loads(self.attrs.get("meta", "{}"))
@@ -369,12 +385,6 @@ class Run:
             self.steps: pd.DataFrame = pd.DataFrame(
                 {n: self._decode(c, src.step_values[n]) for n, c in src.steps.items()}
             )
-        except RunFileError:
-            src.close()
-            raise
-        except (OSError, KeyError, ValueError, TypeError) as exc:
-            src.close()
-            raise RunFileError(f"{self.path}: truncated or unreadable run file ({exc})") from exc
         self._config: dict | None = None
 
     @property
