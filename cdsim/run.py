@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cdsim.config import Config, config_hash
+from cdsim.config import BiaxialStage, Config, FreeStage, StageSpec, config_hash
 from cdsim.engine import jit
 from cdsim.engine.contacts import KIND_NAMES
 from cdsim.engine.model import (
@@ -457,11 +457,12 @@ class _Reporter:
         )
 
 
-def _stage_fraction(p: Progress, stage) -> float | None:  # noqa: ANN001
-    u = stage.until
-    if stage.kind == "free":
+def _stage_fraction(p: Progress, stage: StageSpec) -> float | None:
+    """How far a stage has come (0..1) by its end criterion, or None if it has no bound."""
+    if isinstance(stage, FreeStage):
         return p.stage_time / stage.duration
-    if stage.kind == "biaxial" and u is not None:
+    if isinstance(stage, BiaxialStage):
+        u = stage.until
         if u.eq is not None:
             return max(0.0, p.eq) / u.eq
         if u.e1 is not None:
@@ -637,7 +638,9 @@ def _run_config(
                 smodel = stage_model(model, spec.kind, scene.wall_mass, 0) if box else model
                 if stage_state.index != si or stage_state.steps == 0:
                     stage_state = StageState(index=si)
-                    start_stage(smodel, data, spec.kind, stage_state, spec.velocity or 0.0)
+                    start_stage(
+                        smodel, data, spec.kind, stage_state, getattr(spec, "velocity", 0.0)
+                    )
                 rep.say(f"stage {si + 1}/{len(config.stages)}: {spec.name} ({spec.kind})")
 
                 def on_record(p: Progress, st: StageState, _m=smodel, spec=spec) -> None:
@@ -674,13 +677,6 @@ def _run_config(
                     if stop_after is not None and stop_after(p):
                         intr.flag = True
 
-                u = spec.until
-                iso = {}
-                if spec.kind == "isotropic":  # the config always fills an isotropic until
-                    iso = dict(kinetic_tol=u.kinetic_energy, stress_tol=u.stress_error,
-                               checks=u.checks, check_every=u.check_every,
-                               stress_control_from=spec.stress_control_from)  # fmt: skip
-
                 def stop_requested(_m=smodel) -> bool:  # after every step: the finite guard
                     checks.see(data)
                     if not state_is_finite(_m, data):
@@ -689,16 +685,9 @@ def _run_config(
 
                 try:
                     run_stage(
-                        model, data, name=spec.name, kind=spec.kind, state=stage_state,
-                        every=spec.every or outp.every, on_record=on_record,
-                        duration=spec.duration if spec.kind == "free" else (
-                            u.duration if u else None),
-                        confining_stress=spec.confining_stress or 0.0,
-                        velocity=spec.velocity or 0.0, max_duration=spec.max_duration,
-                        until_eq=u.eq if u else None, until_e1=u.e1 if u else None,
-                        mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass,
-                        strain_rate=spec.strain_rate, relaxation_time=spec.relaxation_time,
-                        stop_requested=stop_requested, **iso,
+                        model, data, spec, state=stage_state, every=spec.every or outp.every,
+                        on_record=on_record, mean_diameter=scene.mean_diameter,
+                        wall_mass=scene.wall_mass, stop_requested=stop_requested,
                     )  # fmt: skip
                 except (ValueError, ZeroDivisionError, OverflowError) as exc:
                     # the stage's strains (logs of the box's sides) fail on a lost box

@@ -191,18 +191,12 @@ def compact(config: Config) -> Start:
     scene = build_scene(config)
     model, data = scene.model, scene.data
     spec = next(s for s in config.stages if s.kind == "isotropic")
-    u = spec.until
     state = StageState(index=0)
     start_stage(stage_model(model, "isotropic", scene.wall_mass, 0), data, "isotropic", state, 0.0)
     last = []
     t0, c0 = time.perf_counter(), time.process_time()
-    run_stage(
-        model, data, name=spec.name, kind="isotropic", state=state, every=10**9,
-        on_record=lambda p, st: last.append(p), confining_stress=spec.confining_stress,
-        max_duration=spec.max_duration, kinetic_tol=u.kinetic_energy, stress_tol=u.stress_error,
-        checks=u.checks, check_every=u.check_every, mean_diameter=scene.mean_diameter,
-        wall_mass=scene.wall_mass, strain_rate=spec.strain_rate,
-    )  # fmt: skip
+    run_stage(model, data, spec, state=state, every=10**9, on_record=lambda p, st: last.append(p),
+              mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass)  # fmt: skip
     p = last[-1]
     smodel = stage_model(model, "isotropic", scene.wall_mass, state.phase)
     tables = (contact_table(smodel, data), body_table(smodel, data), wall_table(smodel, data))
@@ -285,13 +279,9 @@ def run_variant(config: Config, start: Start, v: Variant, cap_s: float, cpu_cap_
     every = max(1, int(round(RECORD_INTERVAL / v.dt)))
     t0, c0 = time.perf_counter(), time.process_time()
     try:
-        run_stage(
-            model, data, name=spec.name, kind="biaxial", state=state, every=every,
-            on_record=on_record, confining_stress=spec.confining_stress, velocity=spec.velocity,
-            max_duration=spec.max_duration, until_eq=spec.until.eq, until_e1=spec.until.e1,
-            duration=spec.until.duration, mean_diameter=scene.mean_diameter,
-            wall_mass=scene.wall_mass, stop_requested=hook,
-        )  # fmt: skip
+        run_stage(model, data, spec, state=state, every=every, on_record=on_record,
+                  mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass,
+                  stop_requested=hook)  # fmt: skip
     except Exception as exc:  # noqa: BLE001 - a failing variant is reported, not fatal
         out["status"] = f"error: {type(exc).__name__}: {exc}"[:200]
         traceback.print_exc(file=sys.stderr)

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import itertools
 import math
 import os
@@ -36,10 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cdsim.config import parse_text
+from cdsim.config import DEFAULT_STRESS_CONTROL_FROM, parse_text
 from cdsim.engine.simulate import kinetic_energy
 from cdsim.protocol.stages import (
-    PHASE1_STRESS,
     StageState,
     auto_strain_rate,
     box_dimensions,
@@ -87,7 +87,7 @@ output: {{every: 1000000}}
 def compact(
     shape: str, n: int, seed: int, dt: float, tau: float, max_duration: float,
     recovery: float = 0.0, slop: float = 0.0, rate_scale: float = 1.0,
-    trace: str | None = None, phase1_stress: float = PHASE1_STRESS,
+    trace: str | None = None, phase1_stress: float = DEFAULT_STRESS_CONTROL_FROM,
 ) -> dict:  # fmt: skip
     """One compaction; `rate_scale` multiplies the auto strain rate of phase 0.
 
@@ -120,16 +120,14 @@ def compact(
                 time.perf_counter() - t0,
             ))  # fmt: skip
 
-    u = spec.until
-    t0 = time.perf_counter()
-    run_stage(
-        model, data, name="compaction", kind="isotropic", state=st, every=1,
-        on_record=record, confining_stress=SIGMA0, max_duration=spec.max_duration,
-        kinetic_tol=u.kinetic_energy, stress_tol=u.stress_error, checks=u.checks,
-        check_every=u.check_every, wall_mass=scene.wall_mass,
+    spec = dataclasses.replace(
+        spec, name="compaction", confining_stress=SIGMA0,
         strain_rate=rate_scale * auto_strain_rate(model, st.l0, st.h0),
-        relaxation_time=spec.relaxation_time, stress_control_from=phase1_stress,
+        stress_control_from=phase1_stress,
     )  # fmt: skip
+    t0 = time.perf_counter()
+    run_stage(model, data, spec, state=st, every=1, on_record=record,
+              mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass)  # fmt: skip
     wall = time.perf_counter() - t0
     if trace is not None:
         Path(trace).parent.mkdir(parents=True, exist_ok=True)
@@ -173,7 +171,7 @@ def main() -> None:
                     help="solver.gap_recovery_slop, m")  # fmt: skip
     ap.add_argument("--rate-scales", default="1",
                     help="comma-separated multiples of phase 0's auto strain rate")  # fmt: skip
-    ap.add_argument("--phase1-stresses", default=str(PHASE1_STRESS),
+    ap.add_argument("--phase1-stresses", default=str(DEFAULT_STRESS_CONTROL_FROM),
                     help="comma-separated: stress control from this x sigma0")  # fmt: skip
     ap.add_argument("--trace", action="store_true",
                     help="per-step CSV: bench-results/compaction_trace_*.csv")  # fmt: skip

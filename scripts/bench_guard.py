@@ -50,7 +50,6 @@ def main() -> None:
     smodel = stage_model(model, "isotropic", scene.wall_mass, 0)
     state = StageState()
     start_stage(smodel, data, "isotropic", state, 0.0)
-    u = spec.until
     guard = (lambda m, d: True) if args.control else state_is_finite
     counter = {"n": 0, "limit": 0, "guard": False}
 
@@ -63,15 +62,9 @@ def main() -> None:
     def run(n: int, with_guard: bool, d, st: StageState) -> float:  # noqa: ANN001
         counter.update(n=0, limit=n, guard=with_guard)
         t0 = time.perf_counter()
-        run_stage(
-            model, d, name=spec.name, kind="isotropic", state=st, every=10**9,
-            on_record=lambda p, s: None, confining_stress=spec.confining_stress,
-            max_duration=spec.max_duration, kinetic_tol=u.kinetic_energy,
-            stress_tol=u.stress_error, checks=u.checks, check_every=u.check_every,
-            mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass,
-            strain_rate=spec.strain_rate, relaxation_time=spec.relaxation_time,
-            stress_control_from=spec.stress_control_from, stop_requested=stop,
-        )  # fmt: skip
+        run_stage(model, d, spec, state=st, every=10**9, on_record=lambda p, s: None,
+                  mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass,
+                  stop_requested=stop)  # fmt: skip
         if st.done:
             raise SystemExit("the compaction ended within the steps: use fewer")
         return (time.perf_counter() - t0) / n * 1e3

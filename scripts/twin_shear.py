@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from cdsim import read_run
-from cdsim.config import load_config
+from cdsim.config import BiaxialUntil, load_config
 from cdsim.protocol.stages import StageState, run_stage, stage_model, start_stage
 from cdsim.run import build_scene, restore_state
 
@@ -91,16 +91,11 @@ def rerun(a: argparse.Namespace) -> Path:
         rows.append((p.step, p.eq, p.q_over_p_walls, -min(0.0, gap)))
 
     t0 = time.perf_counter()
-    run_stage(
-        base, data, name=shear.name, kind="biaxial", state=state,
-        every=shear.every or cfg.output.every,
-        on_record=record,
-        confining_stress=shear.confining_stress or 0.0, velocity=shear.velocity or 0.0,
-        max_duration=shear.max_duration,
-        until_eq=a.until_eq or (shear.until.eq if shear.until else None),
-        until_e1=None if a.until_eq else (shear.until.e1 if shear.until else None),
-        mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass,
-    )  # fmt: skip
+    if a.until_eq:
+        shear = dataclasses.replace(shear, until=BiaxialUntil(eq=a.until_eq))
+    run_stage(base, data, shear, state=state, every=shear.every or cfg.output.every,
+              on_record=record, mean_diameter=scene.mean_diameter,
+              wall_mass=scene.wall_mass)  # fmt: skip
     wall = time.perf_counter() - t0
     a.out.mkdir(parents=True, exist_ok=True)
     tag = (

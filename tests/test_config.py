@@ -18,14 +18,16 @@ from cdsim.config import (
     DEFAULT_CHECKS,
     DEFAULT_KINETIC_ENERGY,
     DEFAULT_STRESS_ERROR,
+    BiaxialUntil,
     BodySpec,
     Config,
     ConfigError,
     Drive,
+    FreeStage,
+    IsotropicUntil,
     OutputSpec,
     SizeClass,
     SolverSpec,
-    Until,
     WallSpec,
     config_hash,
     load_config,
@@ -33,7 +35,6 @@ from cdsim.config import (
     parse_config,
     parse_text,
 )
-from cdsim.protocol.stages import PHASE1_STRESS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -178,7 +179,7 @@ def test_defaults_bodies_scene() -> None:
     assert config.bodies == (BodySpec("disk", 0.01, (0.0, 0.0), 0, 0.0, (0.0, 0.0), 0.0),)
     assert config.solver == SolverSpec(0.001, 1.666e-4, 10000, 0.5, "quad", None, None)
     assert config.output == OutputSpec(10, True, True, True)
-    assert config.stages[0].every is None and config.stages[0].until is None
+    assert config.stages[0].every is None and isinstance(config.stages[0], FreeStage)
     # ints are accepted where floats are expected, and become floats
     assert type(config.density) is float and type(config.friction.grain_wall) is float
     assert type(config.stages[0].duration) is float
@@ -201,7 +202,7 @@ def test_defaults_generated_sample() -> None:
     assert sample.wall_mass is None and sample.angle is None  # auto, random
     compact, shear = config.stages
     assert compact.max_duration == 20.0
-    assert compact.until == Until(
+    assert compact.until == IsotropicUntil(
         kinetic_energy=DEFAULT_KINETIC_ENERGY,
         stress_error=DEFAULT_STRESS_ERROR,
         checks=DEFAULT_CHECKS,
@@ -209,7 +210,7 @@ def test_defaults_generated_sample() -> None:
     )
     assert (DEFAULT_KINETIC_ENERGY, DEFAULT_STRESS_ERROR, DEFAULT_CHECKS) == (1e-6, 0.01, 10)
     assert DEFAULT_CHECK_EVERY == 50
-    assert (shear.velocity, shear.max_duration, shear.until) == (0.01, None, Until(eq=0.4))
+    assert (shear.velocity, shear.max_duration, shear.until) == (0.01, None, BiaxialUntil(eq=0.4))
 
 
 def test_explicit_values_generated_sample() -> None:
@@ -226,10 +227,12 @@ def test_explicit_values_generated_sample() -> None:
     assert (config.sample.wall_mass, config.sample.angle) == (12.5, 0.1)
     assert config.sample.packing_fraction == 0.25
     compact, shear, hold = config.stages
-    assert compact.until == Until(kinetic_energy=1e-5, stress_error=0.01, checks=2, check_every=7)
+    assert compact.until == IsotropicUntil(
+        kinetic_energy=1e-5, stress_error=0.01, checks=2, check_every=7
+    )
     assert (compact.every, compact.max_duration) == (3, 5.0)
-    assert shear.until == Until(e1=0.2) and shear.max_duration == 30.0
-    assert hold.until == Until(duration=2.0)
+    assert shear.until == BiaxialUntil(e1=0.2) and shear.max_duration == 30.0
+    assert hold.until == BiaxialUntil(duration=2.0)
     data["sample"].update(wall_mass="auto", angle="random")
     assert parse_config(data).sample.wall_mass is None
 
@@ -290,8 +293,14 @@ def test_frozen_tuples_and_hash(tmp_path: Path) -> None:
     del canon["text"], canon["source"], canon["initial"]  # initial: None, added later
     del canon["solver"]["gap_recovery_time"], canon["solver"]["gap_recovery"]
     del canon["solver"]["gap_recovery_slop"]
-    for stage in canon["stages"]:
-        del stage["stress_control_from"]
+    # a stage as every run file's hash has seen it: all stage keys, None where its kind
+    # has none (relaxation_time at its default), stress_control_from left out at None
+    canon["stages"] = [
+        {"name": st.name, "kind": "free", "duration": st.duration, "confining_stress": None,
+         "velocity": None, "max_duration": None, "until": None, "every": st.every,
+         "strain_rate": None, "relaxation_time": 0.01}
+        for st in config.stages
+    ]  # fmt: skip
     blob = json.dumps(canon, sort_keys=True, separators=(",", ":"), allow_nan=False)
     assert hashlib.sha256(blob.encode()).hexdigest() == digest
     sample = parse_config(BASES["sample"])
@@ -300,8 +309,8 @@ def test_frozen_tuples_and_hash(tmp_path: Path) -> None:
     assert off.stages[0].relaxation_time == 0.0
     # the stage key added later: absent and at 0.9 (what every older run file did) hash
     # alike; another fraction is another config
-    assert sample.stages[0].stress_control_from == 0.9 == PHASE1_STRESS
-    assert sample.stages[1].stress_control_from is None  # the biaxial stage has none
+    assert sample.stages[0].stress_control_from == 0.9
+    assert not hasattr(sample.stages[1], "stress_control_from")  # the biaxial stage has none
     same = parse_config(_mutated("sample", "stages[0].stress_control_from", 0.9))
     early = parse_config(_mutated("sample", "stages[0].stress_control_from", 0.1))
     assert early.stages[0].stress_control_from == 0.1

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cdsim.config import parse_text
+from cdsim.config import IsotropicStage, IsotropicUntil, parse_text
 from cdsim.engine.simulate import step
 from cdsim.protocol import stages
 from cdsim.protocol.stages import (
@@ -71,13 +71,10 @@ def compacted(request):
     st = StageState()
     model0 = stage_model(scene.model, "isotropic", scene.wall_mass, 0)
     start_stage(model0, scene.data, "isotropic", st, 0.0)
-    u = cfg.stages[0].until
-    run_stage(
-        scene.model, scene.data, name="compaction", kind="isotropic", state=st,
-        every=10**9, on_record=lambda p, s: None, confining_stress=SIGMA0, max_duration=6.0,
-        kinetic_tol=u.kinetic_energy, stress_tol=u.stress_error, checks=u.checks,
-        check_every=u.check_every, wall_mass=scene.wall_mass, relaxation_time=relaxation_time,
-    )  # fmt: skip
+    spec = IsotropicStage("compaction", SIGMA0, max_duration=6.0, until=cfg.stages[0].until,
+                          relaxation_time=relaxation_time)  # fmt: skip
+    run_stage(scene.model, scene.data, spec, state=st, every=10**9, on_record=lambda p, s: None,
+              mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass)  # fmt: skip
     return scene, st
 
 
@@ -159,11 +156,10 @@ def _phase0_temperature(relaxation_time: float, steps: int = 400) -> float:
         temps.append(0.5 * float(np.sum(m.body_mass * (dvx**2 + dvy**2)
                                         + m.body_inertia * d.body_omega**2)))  # fmt: skip
 
-    run_stage(
-        scene.model, d, name="compaction", kind="isotropic", state=st, every=1,
-        on_record=record, confining_stress=SIGMA0, max_duration=steps * scene.model.dt,
-        wall_mass=scene.wall_mass, relaxation_time=relaxation_time,
-    )  # fmt: skip
+    spec = IsotropicStage("compaction", SIGMA0, max_duration=steps * scene.model.dt,
+                          relaxation_time=relaxation_time)  # fmt: skip
+    run_stage(scene.model, d, spec, state=st, every=1, on_record=record,
+              mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass)  # fmt: skip
     assert st.phase == 0  # the comparison is of phase 0 alone
     return float(np.mean(temps[50:]))
 
@@ -187,12 +183,10 @@ def test_relaxation_time_does_not_touch_phase_1():
         scene, _, st = _loose_box()
         st.phase = 1  # straight to stress control from the loose lattice
         d = scene.data
-        run_stage(
-            scene.model, d, name="compaction", kind="isotropic", state=st, every=10**9,
-            on_record=lambda p, s: None, confining_stress=SIGMA0,
-            max_duration=100 * scene.model.dt, wall_mass=scene.wall_mass,
-            relaxation_time=tau,
-        )  # fmt: skip
+        spec = IsotropicStage("compaction", SIGMA0, max_duration=100 * scene.model.dt,
+                              relaxation_time=tau)  # fmt: skip
+        run_stage(scene.model, d, spec, state=st, every=10**9, on_record=lambda p, s: None,
+                  mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass)  # fmt: skip
         outs.append((d.body_x.copy(), d.body_vx.copy(), d.body_omega.copy()))
     for a, b in zip(outs[0], outs[1], strict=True):
         np.testing.assert_array_equal(a, b)
@@ -218,11 +212,10 @@ def test_stress_control_begins_once_both_moving_walls_carry_the_set_stress(fract
     def record(p, s):
         seen.append((s.phase, *_moving_wall_stresses(scene), jammed_share(scene.model, scene.data)))
 
-    run_stage(
-        scene.model, scene.data, name="compaction", kind="isotropic", state=st, every=1,
-        on_record=record, confining_stress=SIGMA0, max_duration=3.0,
-        wall_mass=scene.wall_mass, relaxation_time=0.01, stress_control_from=fraction,
-    )  # fmt: skip
+    spec = IsotropicStage("compaction", SIGMA0, max_duration=3.0, relaxation_time=0.01,
+                          stress_control_from=fraction)  # fmt: skip
+    run_stage(scene.model, scene.data, spec, state=st, every=1, on_record=record,
+              mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass)  # fmt: skip
     phases = np.array([x[0] for x in seen])
     first = int(np.argmax(phases == 1))
     assert phases[first] == 1 and not phases[:first].any() and phases[first:].all()
@@ -242,13 +235,11 @@ def test_an_earlier_switch_to_stress_control_loads_the_walls_at_sigma0_sooner():
         scene, _, st = _loose_box()
         phases: list[int] = []
         u = parse_text(CONFIG, source="c.yaml").stages[0].until
-        run_stage(
-            scene.model, scene.data, name="compaction", kind="isotropic", state=st,
-            every=1, on_record=lambda p, s, ph=phases: ph.append(s.phase),
-            confining_stress=SIGMA0, max_duration=6.0, kinetic_tol=u.kinetic_energy,
-            stress_tol=u.stress_error, checks=u.checks, check_every=u.check_every,
-            wall_mass=scene.wall_mass, relaxation_time=0.01, stress_control_from=fraction,
-        )  # fmt: skip
+        spec = IsotropicStage("compaction", SIGMA0, max_duration=6.0, relaxation_time=0.01,
+                              stress_control_from=fraction, until=u)  # fmt: skip
+        run_stage(scene.model, scene.data, spec, state=st, every=1,
+                  on_record=lambda p, s, ph=phases: ph.append(s.phase),
+                  mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass)  # fmt: skip
         assert st.reason == "equilibrium reached", (fraction, st.reason)
         starts[fraction] = phases.index(1)
     assert starts[0.1] < starts[0.9]
@@ -266,13 +257,13 @@ def _impact_compaction(monkeypatch, share: float):
     d.wall_py[TOP] = float(np.max(d.body_y + m.body_radius))
     st.l0, st.h0 = box_dimensions(d)
     seen: list[tuple[int, float, float, float]] = []
-    run_stage(
-        m, d, name="compaction", kind="isotropic", state=st, every=1,
-        on_record=lambda p, s: seen.append(
-            (s.phase, *_moving_wall_stresses(scene), jammed_share(m, d))),
-        confining_stress=SIGMA0, max_duration=6.0, checks=5, check_every=20,
-        wall_mass=scene.wall_mass, relaxation_time=0.01, stress_control_from=0.1,
-    )  # fmt: skip
+    spec = IsotropicStage("compaction", SIGMA0, max_duration=6.0, relaxation_time=0.01,
+                          stress_control_from=0.1,
+                          until=IsotropicUntil(checks=5, check_every=20))  # fmt: skip
+    run_stage(m, d, spec, state=st, every=1,
+              on_record=lambda p, s: seen.append(
+                  (s.phase, *_moving_wall_stresses(scene), jammed_share(m, d))),
+              mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass)  # fmt: skip
     width, height = box_dimensions(d)
     return seen, st.reason, st.h0 / st.l0, height / width
 
@@ -332,11 +323,9 @@ def test_jammed_share_counts_an_edge_to_edge_pair_once():
     st = StageState()
     start_stage(stage_model(scene.model, "isotropic", scene.wall_mass, 0), scene.data,
                 "isotropic", st, 0.0)  # fmt: skip
-    run_stage(
-        scene.model, scene.data, name="compaction", kind="isotropic", state=st,
-        every=10**9, on_record=lambda p, s: None, confining_stress=SIGMA0, max_duration=1.5,
-        wall_mass=scene.wall_mass, relaxation_time=0.01,
-    )  # fmt: skip
+    spec = IsotropicStage("compaction", SIGMA0, max_duration=1.5, relaxation_time=0.01)
+    run_stage(scene.model, scene.data, spec, state=st, every=10**9, on_record=lambda p, s: None,
+              mean_diameter=scene.mean_diameter, wall_mass=scene.wall_mass)  # fmt: skip
     d, c = scene.data, scene.data.contacts
     n = scene.model.n_bodies
     second = np.flatnonzero(c.slot[: c.count] == 1)

@@ -130,10 +130,13 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
 Parsed values: tuples instead of lists; ``BodySpec.sides`` is 0 for disks;
 ``SampleSpec.wall_mass`` None means auto, ``SampleSpec.angle`` None means
 random; ``Config.walls`` is empty for a generated sample (the generator makes
-its walls); ``StageSpec`` and ``Until`` fields that do not apply to a stage's
-kind are None, and an isotropic stage always has a complete ``Until``.
+its walls); a stage is a :class:`FreeStage`, :class:`IsotropicStage` (always with a
+complete :class:`IsotropicUntil`) or :class:`BiaxialStage` (a :class:`BiaxialUntil` with
+exactly one end), each with its kind's keys only (``kind`` a class attribute).
 :func:`config_hash` fingerprints the parsed config (not its text, comments or
-file name), so ``--resume`` can refuse a run file made from another config.
+file name), so ``--resume`` can refuse a run file made from another config; stages
+enter it in the one canonical form every run file has been hashed with.
+The dataclasses' field defaults are the schema's defaults, the one place they live.
 """
 
 from __future__ import annotations
@@ -148,7 +151,7 @@ import reprlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import yaml
 
@@ -355,29 +358,65 @@ class SolverSpec:
 
 
 @dataclass(frozen=True)
-class Until:
-    eq: float | None = None  # biaxial: shear strain e1 - e2 to reach
-    e1: float | None = None  # biaxial: axial strain to reach
-    duration: float | None = None  # biaxial: s
-    kinetic_energy: float | None = None  # isotropic: Ek / (confining_stress x box area)
-    stress_error: float | None = None  # isotropic: relative wall stress gap
-    checks: int | None = None  # isotropic: consecutive checks that must hold
-    check_every: int | None = None  # isotropic: steps between checks
+class IsotropicUntil:
+    """When an isotropic compaction is in equilibrium (every criterion, ``checks`` times)."""
+
+    kinetic_energy: float = DEFAULT_KINETIC_ENERGY  # Ek / (confining_stress x box area)
+    stress_error: float = DEFAULT_STRESS_ERROR  # relative gap of each wall stress
+    checks: int = DEFAULT_CHECKS  # consecutive checks that must hold
+    check_every: int = DEFAULT_CHECK_EVERY  # steps between checks
 
 
 @dataclass(frozen=True)
-class StageSpec:
+class BiaxialUntil:
+    """Where a biaxial compression ends: exactly one of the three is set."""
+
+    eq: float | None = None  # shear strain e1 - e2 to reach
+    e1: float | None = None  # axial strain to reach
+    duration: float | None = None  # s
+
+
+@dataclass(frozen=True)
+class FreeStage:
+    """Free motion for a duration (explicit bodies and walls)."""
+
     name: str
-    kind: str  # "free" | "isotropic" | "biaxial"
-    duration: float | None = None  # s, free stages
-    confining_stress: float | None = None  # Pa (N/m in 2D), isotropic and biaxial
-    velocity: float | None = None  # m/s, biaxial top wall
-    max_duration: float | None = None  # s, isotropic (always set) and biaxial (optional)
-    until: Until | None = None  # isotropic (always set) and biaxial
+    duration: float  # s
     every: int | None = None  # record every n-th step; None: output.every
-    strain_rate: float | None = None  # 1/s, isotropic homothetic phase; None: auto
-    relaxation_time: float = DEFAULT_RELAXATION_TIME  # s, isotropic phase 0; 0: off
-    stress_control_from: float | None = None  # x confining_stress, isotropic: phase 1 from
+    kind: ClassVar[str] = "free"
+    max_duration: ClassVar[None] = None
+
+
+@dataclass(frozen=True)
+class IsotropicStage:
+    """Isotropic compaction of the box to ``confining_stress`` (docs/protocol.md)."""
+
+    name: str
+    confining_stress: float  # Pa (N/m in 2D)
+    max_duration: float = DEFAULT_ISOTROPIC_MAX_DURATION  # s
+    strain_rate: float | None = None  # 1/s, homothetic phase; None: auto
+    relaxation_time: float = DEFAULT_RELAXATION_TIME  # s, phase 0; 0: off
+    stress_control_from: float = DEFAULT_STRESS_CONTROL_FROM  # x confining_stress: phase 1
+    until: IsotropicUntil = IsotropicUntil()
+    every: int | None = None  # record every n-th step; None: output.every
+    kind: ClassVar[str] = "isotropic"
+
+
+@dataclass(frozen=True)
+class BiaxialStage:
+    """Biaxial compression: the top wall moves down at ``velocity``, the right wall is
+    held at ``confining_stress``."""
+
+    name: str
+    confining_stress: float  # Pa (N/m in 2D)
+    until: BiaxialUntil
+    velocity: float = DEFAULT_BIAXIAL_VELOCITY  # m/s
+    max_duration: float | None = None  # s
+    every: int | None = None  # record every n-th step; None: output.every
+    kind: ClassVar[str] = "biaxial"
+
+
+StageSpec = FreeStage | IsotropicStage | BiaxialStage  # a stage of a config, by its kind
 
 
 @dataclass(frozen=True)
@@ -933,9 +972,9 @@ def _parse_solver(top: _Section) -> SolverSpec:
     return spec
 
 
-def _parse_isotropic_until(s: _Section) -> Until:
+def _parse_isotropic_until(s: _Section) -> IsotropicUntil:
     u = _Section(s.data["until"] if s.given("until") else {}, s.at("until"), ISOTROPIC_UNTIL_KEYS)
-    return Until(
+    return IsotropicUntil(
         kinetic_energy=u.get("kinetic_energy", _POSITIVE, DEFAULT_KINETIC_ENERGY),
         stress_error=u.get("stress_error", _POSITIVE, DEFAULT_STRESS_ERROR),
         checks=u.get("checks", _COUNT, DEFAULT_CHECKS),
@@ -943,7 +982,7 @@ def _parse_isotropic_until(s: _Section) -> Until:
     )
 
 
-def _parse_biaxial_until(s: _Section) -> Until:
+def _parse_biaxial_until(s: _Section) -> BiaxialUntil:
     path = s.at("until")
     allowed = "exactly one of eq (shear strain > 0), e1 (axial strain > 0) or duration (s > 0)"
     if "until" not in s.data:
@@ -954,7 +993,7 @@ def _parse_biaxial_until(s: _Section) -> Until:
         raise ConfigError(
             path, f"must have {allowed}, got {', '.join(given) if given else 'none of them'}"
         )
-    return Until(**{given[0]: u.get(given[0], _POSITIVE)})
+    return BiaxialUntil(**{given[0]: u.get(given[0], _POSITIVE)})
 
 
 def _parse_stage(item: Any, path: str, generated: bool) -> StageSpec:
@@ -978,11 +1017,10 @@ def _parse_stage(item: Any, path: str, generated: bool) -> StageSpec:
     name = s.get("name", _STRING)
     every = s.get("every", _COUNT, None)
     if kind == "free":
-        return StageSpec(name, kind, duration=s.get("duration", _POSITIVE), every=every)
+        return FreeStage(name, duration=s.get("duration", _POSITIVE), every=every)
     if kind == "isotropic":
-        return StageSpec(
+        return IsotropicStage(
             name,
-            kind,
             confining_stress=s.get("confining_stress", _POSITIVE),
             max_duration=s.get("max_duration", _POSITIVE, DEFAULT_ISOTROPIC_MAX_DURATION),
             strain_rate=s.get("strain_rate", _POSITIVE, None),
@@ -995,9 +1033,8 @@ def _parse_stage(item: Any, path: str, generated: bool) -> StageSpec:
             until=_parse_isotropic_until(s),
             every=every,
         )
-    return StageSpec(
+    return BiaxialStage(
         name,
-        kind,
         confining_stress=s.get("confining_stress", _POSITIVE),
         velocity=s.get("velocity", _POSITIVE, DEFAULT_BIAXIAL_VELOCITY),
         max_duration=s.get("max_duration", _POSITIVE, None),
@@ -1060,9 +1097,9 @@ def _grain_mass_error(density: float, shape: str, sides: int, diameter: float) -
 def _stage_bounds(stage: StageSpec) -> list[tuple[str, float]]:
     """(key, s) of the simulated times a stage ends by at the latest."""
     out = []
-    if stage.duration is not None:
+    if isinstance(stage, FreeStage):
         out.append(("duration", stage.duration))
-    if stage.until is not None and stage.until.duration is not None:
+    if isinstance(stage, BiaxialStage) and stage.until.duration is not None:
         out.append(("until.duration", stage.until.duration))
     if stage.max_duration is not None:
         out.append(("max_duration", stage.max_duration))
@@ -1298,6 +1335,26 @@ NEUTRAL_ADDITIONS = {
 NEUTRAL_STAGE_ADDITIONS = {"stress_control_from": (None, 0.9)}
 
 
+_CANONICAL_STAGE_KEYS = ("name", "kind", "duration", "confining_stress", "velocity",
+                         "max_duration", "until", "every", "strain_rate", "relaxation_time",
+                         "stress_control_from")  # fmt: skip
+_CANONICAL_UNTIL_KEYS = ("eq", "e1", "duration", "kinetic_energy", "stress_error", "checks",
+                         "check_every")  # fmt: skip
+
+
+def _canonical_stage(stage: StageSpec) -> dict:
+    """A stage as the hash has always seen it: every stage key, None where the kind has
+    none (relaxation_time its default), so run files keep their config hash."""
+    out = {k: getattr(stage, k, None) for k in _CANONICAL_STAGE_KEYS}
+    if out["relaxation_time"] is None:
+        out["relaxation_time"] = DEFAULT_RELAXATION_TIME
+    until = getattr(stage, "until", None)
+    out["until"] = None if until is None else {
+        k: getattr(until, k, None) for k in _CANONICAL_UNTIL_KEYS
+    }  # fmt: skip
+    return out
+
+
 def config_hash(config: Config) -> str:
     """sha256 (hex) of the canonical JSON of the parsed config, without text and source
     (and without the NEUTRAL_ADDITIONS and NEUTRAL_STAGE_ADDITIONS at their neutral
@@ -1309,6 +1366,7 @@ def config_hash(config: Config) -> str:
     for (section, key), neutral in NEUTRAL_ADDITIONS.items():
         if data[section][key] == neutral:
             del data[section][key]
+    data["stages"] = [_canonical_stage(st) for st in config.stages]
     for stage in data["stages"]:
         for key, neutral in NEUTRAL_STAGE_ADDITIONS.items():
             if stage[key] in neutral:
@@ -1422,8 +1480,12 @@ __all__ = [
     "SampleSpec",
     "SizeClass",
     "SolverSpec",
+    "BiaxialStage",
+    "BiaxialUntil",
+    "FreeStage",
+    "IsotropicStage",
+    "IsotropicUntil",
     "StageSpec",
-    "Until",
     "WallSpec",
     "config_hash",
     "load_config",

@@ -20,7 +20,7 @@ bottom (+y), top (-y).
   diameter per step. In this phase the grains' velocities relax toward the
   homothetic field with time constant ``relaxation_time``
   (:func:`relax_to_homothetic`). When both stresses reach
-  ``stress_control_from`` x sigma0 (default PHASE1_STRESS = 0.9) and the packing
+  ``stress_control_from`` x sigma0 (the config's default 0.9) and the packing
   is jammed (at least JAMMED_SHARE of the grains touch two or more bodies or
   walls through force-carrying contacts, :func:`jammed_share`: an impact of the
   walls on the loose lattice can lift their stresses but loads no network),
@@ -51,13 +51,13 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from cdsim.config import FreeStage, IsotropicStage, StageSpec
 from cdsim.engine.model import WALL_FIXED, WALL_FORCE, WALL_VELOCITY, Data, Model, wall_inverse_mass
 from cdsim.engine.simulate import kinetic_energy, step
 
 LEFT, RIGHT, BOTTOM, TOP = 0, 1, 2, 3
 BOX_NORMALS = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0))
 QUASI_STATIC_LIMIT = 1e-3
-PHASE1_STRESS = 0.9  # isotropic default: stress control once both moving walls carry this x sigma0
 JAMMED_SHARE = 0.5  # isotropic: ... and this share of the grains has >= 2 loaded partners
 
 
@@ -259,35 +259,37 @@ def start_stage(model: Model, data: Data, kind: str, state: StageState, velocity
 def run_stage(
     model: Model,
     data: Data,
+    spec: StageSpec,
     *,
-    name: str,
-    kind: str,
     state: StageState,
     every: int,
     on_record: Callable[[Progress, StageState], None],
-    duration: float | None = None,
-    confining_stress: float = 0.0,
-    velocity: float = 0.0,
-    max_duration: float | None = None,
-    until_eq: float | None = None,
-    until_e1: float | None = None,
-    kinetic_tol: float = 1e-6,
-    stress_tol: float = 0.01,
-    checks: int = 10,
-    check_every: int = 50,
-    mean_diameter: float = 1.0,
+    mean_diameter: float,
     wall_mass: np.ndarray | None = None,
-    strain_rate: float | None = None,
-    relaxation_time: float = 0.0,
-    stress_control_from: float = PHASE1_STRESS,
     stop_requested: Callable[[], bool] = lambda: False,
 ) -> StageState:
     """Run one stage to its end, or until stop_requested() is true at the end of a step.
 
-    `model` is the scene's base model; box stages derive their wall drives
-    from it (:func:`stage_model`) with the force-driven walls' masses
-    `wall_mass`.
+    ``spec`` is the config's stage (:class:`cdsim.config.FreeStage`,
+    :class:`~cdsim.config.IsotropicStage` or :class:`~cdsim.config.BiaxialStage`); its
+    kind decides the drive and the end. ``model`` is the scene's base model; box stages
+    derive their wall drives from it (:func:`stage_model`) with the force-driven walls'
+    masses ``wall_mass``. ``mean_diameter`` (m, by number) enters the inertia number.
     """
+    kind, name, max_duration = spec.kind, spec.name, spec.max_duration
+    duration = until_eq = until_e1 = None
+    confining_stress = velocity = relaxation_time = 0.0
+    if isinstance(spec, FreeStage):
+        duration = spec.duration
+    elif isinstance(spec, IsotropicStage):
+        confining_stress = spec.confining_stress
+        strain_rate, relaxation_time = spec.strain_rate, spec.relaxation_time
+        stress_control_from = spec.stress_control_from
+        kinetic_tol, stress_tol = spec.until.kinetic_energy, spec.until.stress_error
+        checks, check_every = spec.until.checks, spec.until.check_every
+    else:
+        confining_stress, velocity = spec.confining_stress, spec.velocity
+        until_eq, until_e1, duration = spec.until.eq, spec.until.e1, spec.until.duration
     box = kind in ("isotropic", "biaxial")
     base = model
     if box:
