@@ -67,7 +67,7 @@ def sweep_cost(model, data, sweeps: int, kernel: str, mu_grain: float):
     simulate.detect(model, d)
     simulate.prepare(model, d)
     simulate.free_velocity(model, d)
-    w = d.scratch
+    w = d.work.solver
     nc = d.contacts.count
     mu = np.where(w.j < 0, model.friction_grain_wall, mu_grain)
     inv = (model.body_inv_mass, model.body_inv_inertia)
@@ -131,11 +131,11 @@ def main() -> None:
     rows.append(("detection with Verlet lists (ms/step)", 1e3 * statistics.median(t_reuse),
                  "list rebuild alone (ms)", 1e3 * statistics.median(t_build)))  # fmt: skip
     d = copy.deepcopy(data)
-    builds0 = d.list_builds
+    builds0 = d.work.list_builds
     for _ in range(500):
         set_box_forces(model, d, 1e4)
         simulate.step(model, d)
-    print(f"Verlet lists: rebuilt {d.list_builds - builds0} times in 500 steps of compaction")
+    print(f"Verlet lists: rebuilt {d.work.list_builds - builds0} times in 500 steps of compaction")
     text = (Path(__file__).parents[1] / "configs/small/demo.yaml").read_text()
     times = {}
     with tempfile.TemporaryDirectory() as tmp:

@@ -674,7 +674,7 @@ def prepared(model, data, threads: int):
 
 def _fresh(model, d):
     """(rn, rt, bodies, walls): zero impulses, copies of the free velocities."""
-    w = d.scratch
+    w = d.work.solver
     v = [a.copy() for a in simulate._gather_bodies(model, d, w)]  # vx, vy, om, 1/m, 1/I
     walls = (d.wall_vx.copy(), d.wall_vy.copy(), model.wall_nx, model.wall_ny,
              model.wall_inv_mass)  # fmt: skip
@@ -683,7 +683,7 @@ def _fresh(model, d):
 
 def kernels(model, d, sweeps: int):
     """{"baseline": run, "new": run} for the prepared problem; run() -> (rn, rt)."""
-    w = d.scratch
+    w = d.work.solver
     b = w.bounds
     nc = d.contacts.count
     two = b[4] > b[2]
@@ -760,7 +760,7 @@ def compile_one(name: str) -> float:
     problem, the pipeline that prepares it compiled before the clock starts."""
     model, data = dense_state("polygon", 60, 0)
     m, d = prepared(model, data, 1)
-    w = d.scratch
+    w = d.work.solver
     b = w.bounds
     nc = d.contacts.count
     geo = (w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt, w.bias, w.mu)

@@ -37,7 +37,7 @@ from cdsim.engine import simulate, solver, sync  # noqa: E402
 
 
 def _args(model, d, bounds):
-    w = d.scratch
+    w = d.work.solver
     v = [a.copy() for a in simulate._gather_bodies(model, d, w)]
     return (bounds, w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt,
             w.bias, w.mu, np.zeros_like(w.rn), np.zeros_like(w.rt), *v, d.wall_vx.copy(),
@@ -60,7 +60,7 @@ def sweep_ab(model, d, bounds, sweeps: int, repeat: int, flat=None) -> dict[str,
 
     def one_part():
         m1, d1 = flat
-        b1 = d1.scratch.bounds
+        b1 = d1.work.solver.bounds
         args = _args(m1, d1, b1)
         solver.nlgs_one_part(d1.contacts.count, b1[1], *args[1:], *opts)
 
@@ -125,7 +125,7 @@ def main() -> None:
     for stage in (simulate.predict, simulate.detect, simulate.prepare, simulate.free_velocity):
         stage(model, d)
     nc = d.contacts.count
-    full = d.scratch.bounds.copy()
+    full = d.work.solver.bounds.copy()
     parts = full.copy()
     parts[5] = parts[6] = parts[7] = parts[4]
     print(f"state: {nc} points, segments {full.tolist()}")

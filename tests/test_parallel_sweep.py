@@ -61,7 +61,7 @@ def _prepared(model, data):
 def test_parts_share_no_body_and_every_point_is_swept_once():
     model, data = _dense_box()
     d = _prepared(model, data)
-    w = d.scratch
+    w = d.work.solver
     nc = d.contacts.count
     b = w.bounds
     assert nc >= PARALLEL_MIN_POINTS
@@ -92,7 +92,7 @@ def test_parts_share_no_body_and_every_point_is_swept_once():
 def test_force_driven_wall_points_are_swept_serially():
     model, data = _dense_box(top_force=100.0)
     d = _prepared(model, data)
-    w, b, nc = d.scratch, d.scratch.bounds, d.contacts.count
+    w, b, nc = d.work.solver, d.work.solver.bounds, d.contacts.count
     moving = model.wall_inv_mass[-1 - w.j[:nc][w.j[:nc] < 0]] > 0.0
     assert moving.any()
     j = w.j[:nc]
@@ -107,7 +107,7 @@ def test_force_driven_wall_points_are_swept_serially():
 
 
 def _kernel_args(model, d):
-    w = d.scratch
+    w = d.work.solver
     v = [a.copy() for a in simulate._gather_bodies(model, d, w)]  # vx, vy, om, 1/m, 1/I
     wv = (d.wall_vx.copy(), d.wall_vy.copy())
     rn = np.zeros_like(w.rn)
@@ -162,7 +162,7 @@ def test_two_part_runs_give_the_same_trajectory_on_one_core_or_two():
         try:
             for _ in range(40):
                 step(model, data)
-                used |= simulate.use_threads(model, data.scratch.bounds)
+                used |= simulate.use_threads(model, data.work.solver.bounds)
         finally:
             numba.set_num_threads(before)
         assert used == (cores == 2 and before >= 2)
@@ -176,13 +176,13 @@ def test_one_thread_sweeps_one_part():
     model, data = _dense_box(top_force=100.0)
     one = dataclasses.replace(model, threads=1)
     d = _prepared(one, data)
-    b = d.scratch.bounds
+    b = d.work.solver.bounds
     nc = d.contacts.count
     assert nc >= PARALLEL_MIN_POINTS
     assert b[2] == b[3] == b[4] and b[6] == b[7]  # no part 1, no cut
-    j = d.scratch.j[:nc]
+    j = d.work.solver.j[:nc]
     assert np.all(j[: b[1]] >= 0) and np.all(j[b[1] :] < 0)  # nlgs_one_part's layout
-    assert np.all(d.scratch.local == np.arange(model.n_bodies))
+    assert np.all(d.work.solver.local == np.arange(model.n_bodies))
     # and it solves the same problem: both layouts converge to the same impulses
     d1 = copy.deepcopy(data)
     step(one, d1)
@@ -197,7 +197,7 @@ def test_small_scenes_are_not_split():
     model, data = disk_box(n=30, seed=1)
     model = dataclasses.replace(model, threads=2)  # asked for two parts, too few points
     d = _prepared(model, data)
-    b = d.scratch.bounds
+    b = d.work.solver.bounds
     assert d.contacts.count < PARALLEL_MIN_POINTS
     assert b[2] == b[3] == b[4] == b[5] and b[6] == b[7]  # only part 0 holds points
     assert not simulate.use_threads(model, b)
@@ -211,7 +211,7 @@ def test_residual_is_the_documented_norm(norm, threads):
     model, data = _dense_box(top_force=100.0)
     m = dataclasses.replace(model, threads=threads)
     d = _prepared(m, data)
-    w = d.scratch
+    w = d.work.solver
     nc = d.contacts.count
     n_g = int(w.bounds[1])
     assert (w.bounds[4] > w.bounds[2]) == (threads == 2)

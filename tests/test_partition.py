@@ -52,4 +52,4 @@ def test_verlet_lists_never_miss_a_contact_during_a_run():
         data.wall_px[:], data.wall_py[:] = wx, wy
         step(model, data)
     # the lists were reused most of the time
-    assert data.list_builds < 60
+    assert data.work.list_builds < 60

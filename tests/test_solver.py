@@ -184,7 +184,7 @@ def _dense_gauss_seidel(model, d, slots, sweeps, relax):
     (2, n_walls)). Each point update: r* the exact local solution given the others,
     then r = proj_C(r0 + omega (r* - r0)).
     """
-    c, w = d.contacts, d.scratch
+    c, w = d.contacts, d.work.solver
     nc, nb, nw = c.count, model.n_bodies, model.n_walls
     dof = 3 * nb + 2 * nw
     minv = np.zeros((dof, dof))
@@ -238,7 +238,7 @@ def _run_kernel(model, d, two_parts, sweeps, relax, coupled=None, norm=0):
     wall velocities (2, n_walls), result)."""
     from cdsim.engine import simulate, solver
 
-    w = d.scratch
+    w = d.work.solver
     nc = d.contacts.count
     b = w.bounds
     v = [a.copy() for a in simulate._gather_bodies(model, d, w)]
@@ -259,7 +259,7 @@ def _run_kernel(model, d, two_parts, sweeps, relax, coupled=None, norm=0):
 
 def _slots(d, two_parts):
     """The kernel's order of the sweep slots: one part in order, two parts by segment."""
-    b = d.scratch.bounds
+    b = d.work.solver.bounds
     if not two_parts:
         return list(range(d.contacts.count))
     return [q for s in (4, 5, 6, 0, 1, 2, 3) for q in range(b[s], b[s + 1])]
@@ -284,9 +284,9 @@ def test_shared_sweep_equals_a_dense_gauss_seidel(scene, mu_grain, mu_wall, rela
     two = "two parts" in scene
     model, d = _box(n, seed, mu_grain, mu_wall, polygons, steps, threads=2 if two else 1)
     nc = d.contacts.count
-    b = d.scratch.bounds
+    b = d.work.solver.bounds
     assert (b[4] > b[2]) == two  # the layout asked for
-    j = d.scratch.j[:nc]
+    j = d.work.solver.j[:nc]
     assert np.sum(j >= 0) > 80 and np.sum(j < 0) >= 4
     assert np.any(model.wall_inv_mass[-1 - j[j < 0]] > 0.0)  # a force-driven wall point
     sweeps = 12
@@ -315,7 +315,7 @@ def test_relaxation_has_one_form_for_disks_and_polygons(two_parts, relax):
     (the decoupled solve, no normal arms) gives the same impulses for omega != 1."""
     n, seed, _, steps = _SCENES["disks, two parts" if two_parts else "disks"]
     model, d = _box(n, seed, 0.4, 0.3, False, steps, threads=2 if two_parts else 1)
-    assert (d.scratch.bounds[4] > d.scratch.bounds[2]) == two_parts
+    assert (d.work.solver.bounds[4] > d.work.solver.bounds[2]) == two_parts
     disk = _run_kernel(model, d, two_parts, 25, relax, coupled=False)
     poly = _run_kernel(model, d, two_parts, 25, relax, coupled=True)
     scale = np.abs(disk[0]).max()
@@ -329,7 +329,7 @@ def test_disk_points_have_no_normal_arm():
     """prepare for disks: a x n and W_nt exact zeros; the geometry agrees to rounding."""
     n, seed, _, steps = _SCENES["disks"]
     model, d = _box(n, seed, 0.4, 0.0, False, steps)
-    w = d.scratch
+    w = d.work.solver
     nc = d.contacts.count
     assert np.all(w.cni[:nc] == 0.0) and np.all(w.cnj[:nc] == 0.0) and np.all(w.wnt[:nc] == 0.0)
     c = d.contacts
@@ -351,7 +351,7 @@ def test_relaxed_sweep_converges_to_the_local_laws(polygons, relax):
 
     n, seed, _, steps = _SCENES["pentagons" if polygons else "disks"]
     model, d = _box(n, seed, 0.4, 0.3, polygons, steps)
-    w = d.scratch
+    w = d.work.solver
     nc = d.contacts.count
     v = [d.body_vx.copy(), d.body_vy.copy(), d.body_omega.copy()]
     wv = [d.wall_vx.copy(), d.wall_vy.copy()]

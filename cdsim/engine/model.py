@@ -9,8 +9,9 @@ Contract, as in MuJoCo's Model/Data split:
 - :class:`Data` holds the per-step state as flat arrays named
   ``<entity>_<attribute>``: body positions, angles and velocities, wall
   positions, velocities and imposed forces, the contacts of the last step with
-  their impulses (used to warm-start the next), the Verlet candidate lists and
-  the counters of the last solve.
+  their impulses (used to warm-start the next) and the counters of the last
+  solve; its caches (the Verlet candidate lists, the solver's and the narrow
+  phase's scratch) are apart, in one :class:`Work`.
 
 Walls are infinite straight lines; grains stay on the side their normal points
 to. A wall is fixed (mode 0), moves at an imposed velocity (mode 1) or carries
@@ -91,6 +92,31 @@ class Model:
 
 
 @dataclass
+class Work:
+    """What the step caches between steps and computes with: never state, never saved.
+
+    Contract: every field is rebuilt from the state when missing or invalid (a fresh
+    Work, or ``list_valid`` False as after a restore, gives a rebuild of the candidate
+    lists at the next step, the same one a run makes at a rebuild), so a run file holds
+    none of it. A copy of a Data copies its Work, so two copies step alike bit for bit.
+    """
+
+    # Verlet candidate lists (built on the predicted configuration, cdsim.engine.partition)
+    pairs_dd: np.ndarray = field(default_factory=lambda: np.zeros((2, 0), np.int32))
+    pairs_pp: np.ndarray = field(default_factory=lambda: np.zeros((2, 0), np.int32))
+    pairs_pd: np.ndarray = field(default_factory=lambda: np.zeros((2, 0), np.int32))
+    list_x: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    list_y: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    list_margin: float = 0.0
+    list_valid: bool = False
+    list_builds: int = 0
+    solver: object = None  # the solver's scratch arrays (cdsim.engine.simulate)
+    # (4, n, MAX_SIDES) detection scratch: vertices x, y and edge normals x, y of the
+    # polygons on the predicted configuration (collide_polygon.polygon_frames)
+    polygon_frame: np.ndarray = field(default_factory=lambda: np.zeros((4, 0, 0)))
+
+
+@dataclass
 class Data:
     """Per-step state (struct of arrays)."""
 
@@ -117,19 +143,7 @@ class Data:
     iterations: int = 0
     residual: float = 0.0
     converged: bool = True
-    # Verlet candidate lists (built on the predicted configuration)
-    pairs_dd: np.ndarray = field(default_factory=lambda: np.zeros((2, 0), np.int32))
-    pairs_pp: np.ndarray = field(default_factory=lambda: np.zeros((2, 0), np.int32))
-    pairs_pd: np.ndarray = field(default_factory=lambda: np.zeros((2, 0), np.int32))
-    list_x: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    list_y: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    list_margin: float = 0.0
-    list_valid: bool = False
-    list_builds: int = 0
-    scratch: object = None  # solver scratch arrays (not state; never saved)
-    # (4, n, MAX_SIDES) detection scratch: vertices x, y and edge normals x, y of the
-    # polygons on the predicted configuration (collide_polygon.polygon_frames; not state)
-    polygon_frame: np.ndarray = field(default_factory=lambda: np.zeros((4, 0, 0)))
+    work: Work = field(default_factory=lambda: Work())  # caches and scratch, not state
 
 
 def wall_inverse_mass(mode: np.ndarray, mass: np.ndarray) -> np.ndarray:

@@ -116,26 +116,28 @@ def refresh_lists(model: Model, data: Data, alert: float, force: bool = False) -
     stay valid while the largest displacement since then is below
     (margin - alert) / 2.
     """
-    if not force and data.list_valid:
-        moved = partition.max_displacement(data.body_x, data.body_y, data.list_x, data.list_y)
-        if moved <= 0.5 * (data.list_margin - alert):
+    if not force and data.work.list_valid:
+        moved = partition.max_displacement(
+            data.body_x, data.body_y, data.work.list_x, data.work.list_y
+        )
+        if moved <= 0.5 * (data.work.list_margin - alert):
             return False
     margin = alert + model.verlet_skin
     pairs = partition.build_pairs(data.body_x, data.body_y, model.body_radius, margin)
     poly = model.body_shape.astype(bool)
     pi, pj = poly[pairs[0]], poly[pairs[1]]
-    data.pairs_dd = np.ascontiguousarray(pairs[:, ~pi & ~pj])
-    data.pairs_pp = np.ascontiguousarray(pairs[:, pi & pj])
+    data.work.pairs_dd = np.ascontiguousarray(pairs[:, ~pi & ~pj])
+    data.work.pairs_pp = np.ascontiguousarray(pairs[:, pi & pj])
     mixed = pairs[:, pi ^ pj]
     # polygon first, disk second
     swap = ~poly[mixed[0]]
     mixed = np.where(swap, mixed[::-1], mixed)
-    data.pairs_pd = np.ascontiguousarray(mixed)
-    data.list_x = data.body_x.copy()
-    data.list_y = data.body_y.copy()
-    data.list_margin = margin
-    data.list_valid = True
-    data.list_builds += 1
+    data.work.pairs_pd = np.ascontiguousarray(mixed)
+    data.work.list_x = data.body_x.copy()
+    data.work.list_y = data.body_y.copy()
+    data.work.list_margin = margin
+    data.work.list_valid = True
+    data.work.list_builds += 1
     return True
 
 
@@ -144,7 +146,7 @@ def _narrow_phase(model: Model, data: Data, buf: ContactBuffer, alert: float) ->
     out = buf.arrays()
     c = 0
     if model.has_disks:
-        p = data.pairs_dd
+        p = data.work.pairs_dd
         c = collide.disk_disk(p[0], p[1], p.shape[1], data.body_x, data.body_y,
                               model.body_radius, alert, *out, c)  # fmt: skip
         if c < 0:
@@ -152,13 +154,13 @@ def _narrow_phase(model: Model, data: Data, buf: ContactBuffer, alert: float) ->
     if model.has_polygons:
         from . import collide_polygon as cp
 
-        f = data.polygon_frame
+        f = data.work.polygon_frame
         if f.shape[1] != model.n_bodies:
-            f = data.polygon_frame = np.zeros((4, model.n_bodies, cp.MAX_SIDES))
+            f = data.work.polygon_frame = np.zeros((4, model.n_bodies, cp.MAX_SIDES))
         idx = model.polygon_index
         cp.polygon_frames(idx, idx.size, data.body_x, data.body_y, data.body_angle,
                           model.body_radius, model.body_sides, f[0], f[1], f[2], f[3])  # fmt: skip
-        p = data.pairs_pp
+        p = data.work.pairs_pp
         c = cp.polygon_polygon_framed(
             p[0], p[1], p.shape[1], data.body_x, data.body_y, model.body_radius,
             model.body_sides, f[0], f[1], f[2], f[3], alert, *out, c,
@@ -166,7 +168,7 @@ def _narrow_phase(model: Model, data: Data, buf: ContactBuffer, alert: float) ->
         if c < 0:
             return c
         if model.has_disks:
-            p = data.pairs_pd
+            p = data.work.pairs_pd
             c = cp.polygon_disk(
                 p[0], p[1], p.shape[1], data.body_x, data.body_y, data.body_angle,
                 model.body_radius, model.body_sides, alert, *out, c,
@@ -254,9 +256,9 @@ def prepare(model: Model, data: Data) -> None:
     """Sweep order, arms, Delassus blocks, gap terms and friction of the detected points."""
     buf = data.contacts
     nc = buf.count
-    if data.scratch is None:
-        data.scratch = _Work()
-    work = data.scratch
+    if data.work.solver is None:
+        data.work.solver = _Work()
+    work = data.work.solver
     work.ensure(nc)
     nb = model.n_bodies
     if work.body_part.size != nb:
@@ -322,7 +324,7 @@ def project_positions(model: Model, data: Data) -> int:
     if not _projects(model) or nc == 0:
         data.contact_rp = np.zeros(nc) if _projects(model) else data.contact_rp
         return 0
-    work = data.scratch
+    work = data.work.solver
     ci, cj = work.i[:nc], work.j[:nc]
     if not work.one_part:  # sweep-local slots back to bodies (walls stay negative)
         ci = work.slot_body[ci]
@@ -407,7 +409,7 @@ def solve(model: Model, data: Data) -> None:
     """Warm start, NLGS and store the impulses (in detection order) of the prepared points."""
     buf = data.contacts
     nc = buf.count
-    work = data.scratch
+    work = data.work.solver
     key = contact_keys(buf.i[:nc], buf.j[:nc], buf.fa[:nc], buf.fb[:nc], model.n_walls,
                        model.n_bodies)  # fmt: skip
     order = work.order[:nc]

@@ -136,7 +136,7 @@ def restore_state(data: Data, st: dict[str, np.ndarray]) -> StageState:
     data.time = float(st["clock"][0])
     c = st["counters"]
     data.step = int(c[0])
-    data.list_valid = False
+    data.work.list_valid = False
     # states written before the check averaged the wall loads: none summed yet
     loads = np.array(st["stage_loads"], np.float64) if "stage_loads" in st else np.zeros(4)
     return StageState(
