@@ -189,7 +189,6 @@ DEFAULT_OUTPUT_EVERY = 10  # record every n-th step
 # --- limits and vocabularies ---------------------------------------------------
 MIN_SIDES = 3
 MAX_SIDES = 32
-STAGE_KINDS = ("free", "isotropic", "biaxial")
 MAX_PACKING_FRACTION = 0.7  # densest loose packing the generator is asked to place
 FRACTION_SUM_TOLERANCE = 1e-6
 # A body may reach past a wall by this much times its diameter: enough for
@@ -206,68 +205,6 @@ MAX_YAML_VALUES = 1_000_000  # YAML nodes once aliases are expanded (a 'billion 
 MAX_YAML_INT_DIGITS = 100  # digits of an integer literal (19 fit in 64 bits)
 PREVIEW_CHARS = 60  # longest preview of a bad value in an error message
 
-TOP_KEYS = (
-    "name",
-    "seed",
-    "gravity",
-    "density",
-    "friction",
-    "walls",
-    "bodies",
-    "sample",
-    "initial",
-    "solver",
-    "stages",
-    "output",
-)
-FRICTION_KEYS = ("grain_grain", "grain_wall")
-WALL_KEYS = ("name", "point", "normal", "drive", "mass")
-DRIVE_KEYS = ("velocity", "force")
-BODY_KEYS = ("shape", "diameter", "position", "sides", "angle", "velocity", "omega")
-SAMPLE_KEYS = (
-    "shape",
-    "sides",
-    "count",
-    "size_classes",
-    "aspect_ratio",
-    "packing_fraction",
-    "wall_mass",
-    "angle",
-)
-SIZE_CLASS_KEYS = ("diameter", "fraction")
-INITIAL_KEYS = ("run", "record", "perturb", "wall_mass")
-SOLVER_KEYS = (
-    "dt",
-    "tolerance",
-    "max_iterations",
-    "theta",
-    "norm",
-    "alert",
-    "verlet_skin",
-    "relaxation",
-    "gap_recovery_time",
-    "gap_recovery",
-    "gap_recovery_slop",
-    "threads",
-)
-STAGE_KEYS = {
-    "free": ("name", "kind", "duration", "every"),
-    "isotropic": (
-        "name",
-        "kind",
-        "confining_stress",
-        "max_duration",
-        "strain_rate",
-        "relaxation_time",
-        "stress_control_from",
-        "until",
-        "every",
-    ),
-    "biaxial": ("name", "kind", "confining_stress", "velocity", "until", "max_duration", "every"),
-}
-ISOTROPIC_UNTIL_KEYS = ("kinetic_energy", "stress_error", "checks", "check_every")
-BIAXIAL_UNTIL_KEYS = ("eq", "e1", "duration")
-OUTPUT_KEYS = ("every", "contacts", "bodies", "walls")
 
 Vector = tuple[float, float]
 
@@ -463,6 +400,30 @@ class Config:
     def generated(self) -> bool:
         """True for a generated sample (or a start from one's record), False for bodies."""
         return self.sample is not None or self.initial is not None
+
+
+# --- the keys of each section: the dataclasses' fields, in their order ---------------
+def _keys(cls: type, first: tuple[str, ...] = (), skip: tuple[str, ...] = ()) -> tuple[str, ...]:
+    return first + tuple(
+        f.name for f in dataclasses.fields(cls) if f.name not in first and f.name not in skip
+    )
+
+
+TOP_KEYS = _keys(Config, skip=("text", "source"))
+FRICTION_KEYS = _keys(Friction)
+WALL_KEYS = _keys(WallSpec)
+DRIVE_KEYS = _keys(Drive)
+BODY_KEYS = _keys(BodySpec)
+SAMPLE_KEYS = _keys(SampleSpec)
+SIZE_CLASS_KEYS = _keys(SizeClass)
+INITIAL_KEYS = _keys(InitialSpec)
+SOLVER_KEYS = _keys(SolverSpec)
+STAGE_CLASSES = {"free": FreeStage, "isotropic": IsotropicStage, "biaxial": BiaxialStage}
+STAGE_KINDS = tuple(STAGE_CLASSES)
+STAGE_KEYS = {kind: _keys(cls, first=("name", "kind")) for kind, cls in STAGE_CLASSES.items()}
+ISOTROPIC_UNTIL_KEYS = _keys(IsotropicUntil)
+BIAXIAL_UNTIL_KEYS = _keys(BiaxialUntil)
+OUTPUT_KEYS = _keys(OutputSpec)
 
 
 # --- value checks ----------------------------------------------------------------
