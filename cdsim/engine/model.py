@@ -26,6 +26,7 @@ from typing import Protocol
 
 import numpy as np
 
+from . import jit
 from .codes import GAP_RECOVERY_METHODS, NORM_NAMES
 from .contacts import ContactBuffer
 from .shapes import SHAPE_DISK, SHAPE_POLYGON, body_area, body_inertia
@@ -144,6 +145,20 @@ class Data:
     residual: float = 0.0
     converged: bool = True
     work: Work = field(default_factory=lambda: Work())  # caches and scratch, not state
+
+
+@jit.kernel
+def wall_velocity_modes(mode, nx, ny, vx, vy, fixed_to_rest):
+    """In place: a force-driven wall keeps only the part of its velocity along its normal;
+    with ``fixed_to_rest`` a fixed wall is also set at rest. Shapes (nw,); returns None."""
+    for w in range(mode.size):
+        if mode[w] == WALL_FORCE:
+            s = vx[w] * nx[w] + vy[w] * ny[w]
+            vx[w] = s * nx[w]
+            vy[w] = s * ny[w]
+        elif fixed_to_rest and mode[w] == WALL_FIXED:
+            vx[w] = 0.0
+            vy[w] = 0.0
 
 
 def wall_inverse_mass(mode: np.ndarray, mass: np.ndarray) -> np.ndarray:
@@ -290,14 +305,9 @@ def make_data(
         else np.asarray(wall_point, np.float64).reshape(nw, 2)
     )
     wv = np.zeros((nw, 2)) if wall_velocity is None else np.asarray(wall_velocity, np.float64)
-    wv = wv.reshape(nw, 2).copy()
-    # a force-driven wall moves along its normal only
-    for w in range(nw):
-        if model.wall_mode[w] == WALL_FORCE:
-            s = wv[w, 0] * model.wall_nx[w] + wv[w, 1] * model.wall_ny[w]
-            wv[w] = (s * model.wall_nx[w], s * model.wall_ny[w])
-        elif model.wall_mode[w] == WALL_FIXED:
-            wv[w] = 0.0
+    wv = wv.reshape(nw, 2)
+    wvx, wvy = np.ascontiguousarray(wv[:, 0]), np.ascontiguousarray(wv[:, 1])
+    wall_velocity_modes(model.wall_mode, model.wall_nx, model.wall_ny, wvx, wvy, True)
     return Data(
         time=0.0,
         step=0,
@@ -309,8 +319,8 @@ def make_data(
         body_omega=arr(omega),
         wall_px=np.ascontiguousarray(wp[:, 0]),
         wall_py=np.ascontiguousarray(wp[:, 1]),
-        wall_vx=np.ascontiguousarray(wv[:, 0]),
-        wall_vy=np.ascontiguousarray(wv[:, 1]),
+        wall_vx=wvx,
+        wall_vy=wvy,
         wall_force=arr(wall_force, nw),
         wall_reaction=np.zeros((nw, 2)),
     )

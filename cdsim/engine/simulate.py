@@ -29,7 +29,7 @@ import numpy as np
 
 from . import collide, jit, partition, projection, solver, sync
 from .contacts import ContactBuffer, contact_keys
-from .model import WALL_FORCE, Data, Model
+from .model import Data, Model, wall_velocity_modes
 
 
 @jit.kernel
@@ -497,19 +497,11 @@ STAGES = ("predict", "detect", "prepare", "free_velocity", "solve", "integrate",
           "project_positions", "enforce_wall_modes")  # fmt: skip
 
 
-@jit.kernel
-def _normal_only(mode, nx, ny, vx, vy):
-    for w in range(mode.size):
-        if mode[w] == WALL_FORCE:
-            s = vx[w] * nx[w] + vy[w] * ny[w]
-            vx[w] = s * nx[w]
-            vy[w] = s * ny[w]
-
-
 def enforce_wall_modes(model: Model, data: Data) -> None:
     """Force-driven walls keep only their normal velocity (round-off guard)."""
     if model.n_walls:
-        _normal_only(model.wall_mode, model.wall_nx, model.wall_ny, data.wall_vx, data.wall_vy)
+        wall_velocity_modes(model.wall_mode, model.wall_nx, model.wall_ny, data.wall_vx,
+                            data.wall_vy, False)  # fmt: skip
 
 
 def kinetic_energy(model: Model, data: Data) -> float:

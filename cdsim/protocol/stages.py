@@ -52,7 +52,15 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from cdsim.config import FreeStage, IsotropicStage, StageSpec
-from cdsim.engine.model import WALL_FIXED, WALL_FORCE, WALL_VELOCITY, Data, Model, wall_inverse_mass
+from cdsim.engine.model import (
+    WALL_FIXED,
+    WALL_FORCE,
+    WALL_VELOCITY,
+    Data,
+    Model,
+    wall_inverse_mass,
+    wall_velocity_modes,
+)
 from cdsim.engine.simulate import kinetic_energy, step
 
 LEFT, RIGHT, BOTTOM, TOP = 0, 1, 2, 3
@@ -242,14 +250,9 @@ def start_stage(model: Model, data: Data, kind: str, state: StageState, velocity
     state.start_time = data.time
     if model.n_walls == 4:
         state.l0, state.h0 = box_dimensions(data)
-    for w in range(model.n_walls):
-        if model.wall_mode[w] == WALL_FIXED:
-            data.wall_vx[w] = 0.0
-            data.wall_vy[w] = 0.0
-        elif model.wall_mode[w] == WALL_FORCE:
-            s = data.wall_vx[w] * model.wall_nx[w] + data.wall_vy[w] * model.wall_ny[w]
-            data.wall_vx[w] = s * model.wall_nx[w]
-            data.wall_vy[w] = s * model.wall_ny[w]
+    if model.n_walls:
+        wall_velocity_modes(model.wall_mode, model.wall_nx, model.wall_ny, data.wall_vx,
+                            data.wall_vy, True)  # fmt: skip
     if kind == "biaxial":
         data.wall_vx[TOP] = 0.0
         data.wall_vy[TOP] = -velocity
