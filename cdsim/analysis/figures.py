@@ -299,6 +299,29 @@ def _curve_axes(xlabel: str, ylabel: str) -> tuple[Any, Any]:
     return fig, ax
 
 
+def _curve_figure(
+    cvs: Sequence[pd.DataFrame],
+    labels: Sequence[str],
+    colors: Sequence[Any],
+    x: str,
+    xlabel: str,
+    ylabel: str,
+    title: str,
+    series: Sequence[tuple[str, dict, str]],
+) -> Any:
+    """A curves figure: per run, each (column, line style, label with {} for the run's
+    label) of ``series`` against ``x`` over the biaxial records."""
+    fig, ax = _curve_axes(xlabel, ylabel)
+    for cv, lab, col in zip(cvs, labels, colors):
+        b = _biaxial(cv)
+        for column, style, text in series:
+            ax.plot(b[x], b[column], color=col, label=text.format(lab), **style)
+    ax.legend(fontsize=8)
+    ax.set_title(title)
+    fig.tight_layout()
+    return fig
+
+
 def _resolve(runs: Sequence[Any]) -> list[Any]:
     out = []
     for r in runs:
@@ -385,15 +408,11 @@ def make_figures(
     save(fig)
 
     # 2. q/p against the strain
-    fig, ax = _curve_axes(xlabel, r"$q/p$")
-    for cv, lab, col in zip(cvs, labels, colors):
-        b = _biaxial(cv)
-        ax.plot(b[x], b["q_over_p"], color=col, label=f"{lab} (contacts)")
-        ax.plot(b[x], b["q_over_p_walls"], color=col, ls=":", lw=0.9, label=f"{lab} (walls)")
-    ax.legend(fontsize=8)
-    ax.set_title("Normalised shear stress")
-    fig.tight_layout()
-    save(fig)
+    curves = (cvs, labels, colors, x, xlabel)
+    save(_curve_figure(*curves, r"$q/p$", "Normalised shear stress", [
+        ("q_over_p", {}, "{} (contacts)"),
+        ("q_over_p_walls", {"ls": ":", "lw": 0.9}, "{} (walls)"),
+    ]))  # fmt: skip
 
     # 3. polar P(theta)
     state = residual_state(cvs, chosen)
@@ -422,25 +441,12 @@ def make_figures(
     save(fig)
 
     # 4. fabric anisotropy
-    fig, ax = _curve_axes(xlabel, r"$a$")
-    for cv, lab, col in zip(cvs, labels, colors):
-        b = _biaxial(cv)
-        ax.plot(b[x], b["a"], color=col, label=lab)
-    ax.legend(fontsize=8)
-    ax.set_title("Fabric anisotropy")
-    fig.tight_layout()
-    save(fig)
+    save(_curve_figure(*curves, r"$a$", "Fabric anisotropy", [("a", {}, "{}")]))
 
     # 5. force anisotropies
-    fig, ax = _curve_axes(xlabel, r"$a_n$, $a_t$")
-    for cv, lab, col in zip(cvs, labels, colors):
-        b = _biaxial(cv)
-        ax.plot(b[x], b["an"], color=col, label=f"{lab} $a_n$")
-        ax.plot(b[x], b["at"], color=col, ls="--", label=f"{lab} $a_t$")
-    ax.legend(fontsize=8)
-    ax.set_title("Normal and tangential force anisotropies")
-    fig.tight_layout()
-    save(fig)
+    save(_curve_figure(*curves, r"$a_n$, $a_t$", "Normal and tangential force anisotropies", [
+        ("an", {}, "{} $a_n$"), ("at", {"ls": "--"}, "{} $a_t$"),
+    ]))  # fmt: skip
 
     # 6. force networks at figure 3's record, over the grains
     res = [ch["residual"] for ch in chosen]
@@ -469,16 +475,9 @@ def make_figures(
     save(fig)
 
     # 7. stress-force-fabric relation
-    fig, ax = _curve_axes(xlabel, r"$q/p$")
-    for cv, lab, col in zip(cvs, labels, colors):
-        b = _biaxial(cv)
-        ax.plot(b[x], b["q_over_p"], color=col, label=f"{lab} $q/p$")
-        ax.plot(b[x], b["prediction"], color=col, ls="--",
-                label=f"{lab} $(a + a_n + a_t)/2$")  # fmt: skip
-        ax.plot(b[x], b["prediction_cross"], color=col, ls=":", lw=1.0,
-                label=f"{lab} $(a + a_n + a_t)/(2 + a a_n)$")  # fmt: skip
-    ax.legend(fontsize=8)
-    ax.set_title("Stress-force-fabric relation")
-    fig.tight_layout()
-    save(fig)
+    save(_curve_figure(*curves, r"$q/p$", "Stress-force-fabric relation", [
+        ("q_over_p", {}, "{} $q/p$"),
+        ("prediction", {"ls": "--"}, "{} $(a + a_n + a_t)/2$"),
+        ("prediction_cross", {"ls": ":", "lw": 1.0}, "{} $(a + a_n + a_t)/(2 + a a_n)$"),
+    ]))  # fmt: skip
     return paths
