@@ -83,7 +83,7 @@ front: $(STAMP)
 	$(BIN)/cdsim sweep configs/sweeps/shape-seeds-disks.yaml
 	$(BIN)/cdsim sweep configs/sweeps/front-pentagons.yaml --analyze --eq-from 0.2
 	$(BIN)/cdsim sweep configs/sweeps/front-disks.yaml --analyze --eq-from 0.2
-	$(BIN)/python scripts/front.py runs/sweeps/front-pentagons runs/sweeps/front-disks
+	$(BIN)/python scripts/front.py runs/sweeps/front-pentagons runs/sweeps/front-disks --figure docs/images/front.png
 
 bench: $(STAMP)
 	$(BIN)/python scripts/bench_engine.py

@@ -67,8 +67,8 @@ def _unconverged_share(sweep_dir: Path, members: pd.DataFrame) -> pd.Series:
 
 def front(sweep_dir: Path) -> pd.DataFrame:
     """One row per (setting, series) of a front sweep directory."""
-    ens = pd.read_csv(sweep_dir / "ensemble.csv")
-    members = pd.read_csv(sweep_dir / "members.csv")
+    ens = pd.read_csv(sweep_dir / "ensemble.csv").copy()
+    members = pd.read_csv(sweep_dir / "members.csv").copy()
     members["replica"] = members["member"].str.extract(r"-r(\d+)$")[0].astype(int)
     members["unconverged"] = members["member"].map(_unconverged_share(sweep_dir, members))
     base = _base_solver(sweep_dir)
@@ -129,6 +129,7 @@ def _label(r: pd.Series) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("dirs", nargs="+", type=Path)
+    ap.add_argument("--figure", type=Path, help="also save the figure here (docs/images/front.png)")
     args = ap.parse_args()
     parts = [front(d) for d in args.dirs]
     df = pd.concat(parts, ignore_index=True)
@@ -139,6 +140,7 @@ def main() -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FormatStrFormatter, NullFormatter
 
     fig, axes = plt.subplots(2, len(parts), figsize=(5.8 * len(parts), 8), squeeze=False)
     for col, part in enumerate(parts):
@@ -151,6 +153,8 @@ def main() -> None:
                             marker=marker, capsize=3, label=label)  # fmt: skip
             ax.axhline(0.02, color="k", lw=0.8, ls="--")
             ax.set_xscale("log")
+            ax.xaxis.set_major_formatter(FormatStrFormatter("%g"))
+            ax.xaxis.set_minor_formatter(NullFormatter())
             ax.set_xlabel("CPU seconds per member")
             ax.set_ylabel("|residual q/p - reference| (bar: 1 se)")
             ax.set_title(f"{part.iloc[0]['sweep']}: {name} (n = {s['n'].min()}-{s['n'].max()})",
@@ -158,11 +162,16 @@ def main() -> None:
             ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "front.png", dpi=130)
+    if args.figure:
+        fig.savefig(args.figure, dpi=130)
     cols = ["sweep", "series", "dt", "tolerance", "cap", "n", "cpu_seconds",
             "unconverged_share", "q_over_p_mean", "q_over_p_error", "q_over_p_se",
             "a_error", "a_se", "an_error", "at_error", "passes"]  # fmt: skip
+    show = df[cols].copy()
+    show["tolerance"] = show["tolerance"].map("{:.4g}".format)
+    show["dt"] = show["dt"].map("{:g}".format)
     with pd.option_context("display.width", 250, "display.max_columns", 30):
-        print(df[cols].round(4).to_string(index=False))
+        print(show.round(4).to_string(index=False))
     for part in parts:
         for name, s in part.groupby("series", sort=False):
             ok = s[s["passes"]]
