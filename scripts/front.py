@@ -130,6 +130,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("dirs", nargs="+", type=Path)
     ap.add_argument("--figure", type=Path, help="also save the figure here (docs/images/front.png)")
+    ap.add_argument("--markdown", action="store_true", help="also print the table as markdown")
     args = ap.parse_args()
     parts = [front(d) for d in args.dirs]
     df = pd.concat(parts, ignore_index=True)
@@ -179,7 +180,27 @@ def main() -> None:
             res = s["resolution_q_over_p"][~s["reference"]].median()
             print(f"{part.iloc[0]['sweep']}, {name}: cheapest passing setting {best}; "
                   f"resolution (2 se of a q/p difference, median) {res:.3f}")  # fmt: skip
+    if args.markdown:
+        print(markdown(df))
     print(f"wrote {out / 'front.csv'}, {out / 'front.png'}")
+
+
+def markdown(df: pd.DataFrame) -> str:
+    """The front as a markdown table: errors as value +- one standard error."""
+    head = ("| sample | series | dt (s) | tolerance | cap | n | CPU s / member | steps at the cap "
+            "| q/p | q/p error | a error | a_n error | a_t error | passes |")  # fmt: skip
+    lines = [head, "|" + "---|" * 14]
+    for _, r in df.iterrows():
+        err = [f"{r[f'{m}_error']:+.3f} +- {r[f'{m}_se']:.3f}" for m in MEASURES]
+        ref = " (reference)" if r["reference"] else ""
+        lines.append(
+            f"| {r['sweep'].removeprefix('front-')} | {r['series']}{ref} | {r['dt']:g} | "
+            f"{r['tolerance']:.4g} | {r['cap']} | {r['n']} | {r['cpu_seconds']:.0f} | "
+            f"{100 * r['unconverged_share']:.1f} % | {r['q_over_p_mean']:.3f} | "
+            + " | ".join(err)
+            + f" | {'yes' if r['passes'] else 'no'} |"
+        )
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":
