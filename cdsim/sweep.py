@@ -64,7 +64,8 @@ from typing import Any
 import yaml
 
 from cdsim.config import ConfigError, load_yaml, parse_config
-from cdsim.io.files import atomic_write
+from cdsim.io.files import atomic_write_text
+from cdsim.io.journal import journal_path
 from cdsim.io.manifest import MANIFEST_COLUMNS, read_manifest, write_manifest
 
 SWEEP_KEYS = ("base", "name", "set", "grid", "settings", "replicas")
@@ -331,15 +332,6 @@ def _members(sweep: Sweep) -> list[Member]:
 
 
 # --- files -------------------------------------------------------------------------
-def _journal(run_path: Path) -> Path:
-    return run_path.with_name(run_path.name + ".journal")
-
-
-def _atomic_text(path: Path, text: str) -> None:
-
-    atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
-
-
 def _member_config_text(sweep: Sweep, member: Member, members_dir: Path) -> str:
     cfg = copy.deepcopy(member.config)
     init = cfg.get("initial")
@@ -385,14 +377,14 @@ def prepare(sweep: Sweep, outdir: str | os.PathLike, skip_invalid: bool = False)
         else:
             text = _member_config_text(sweep, m, members_dir)
             if not cfg_path.exists() or cfg_path.read_text(encoding="utf-8") != text:
-                if cfg_path.exists() and (run_path.exists() or _journal(run_path).exists()):
+                if cfg_path.exists() and (run_path.exists() or journal_path(run_path).exists()):
                     raise SweepError(
                         f"member {m.id}",
                         f"its config differs from the one its run file {run_path} was made "
                         "from (the sweep file or its base changed); run the changed sweep "
                         "into another directory (-o), or remove that member's .h5 to rerun it",
                     )
-                _atomic_text(cfg_path, text)
+                atomic_write_text(cfg_path, text)
             prev = old.get(m.id)
             if prev and prev.get("status") == "complete" and run_path.exists():
                 row.update({k: prev[k] for k in ("status", "attempts", "run_seconds",
@@ -404,7 +396,7 @@ def prepare(sweep: Sweep, outdir: str | os.PathLike, skip_invalid: bool = False)
         "seeds": list(sweep.seeds),
         "perturb": sweep.perturb, "members": len(sweep.members),
     }  # fmt: skip
-    _atomic_text(out / "sweep.json", json.dumps(info, indent=1, default=str) + "\n")
+    atomic_write_text(out / "sweep.json", json.dumps(info, indent=1, default=str) + "\n")
     write_manifest(out, rows)
     return rows
 

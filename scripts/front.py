@@ -36,21 +36,24 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import yaml
+
+from cdsim.config import load_config
 
 MEASURES = {"q_over_p": 0.02, "a": 0.04, "an": 0.04, "at": 0.04}
 KEYS = {"solver.dt": "dt", "solver.tolerance": "tolerance", "solver.max_iterations": "cap"}
 
 
+def _solver_values(config_path: Path) -> dict:
+    """(dt, tolerance, cap) of a config as cdsim parses it (its defaults included)."""
+    solver = load_config(config_path).solver
+    return {"dt": solver.dt, "tolerance": solver.tolerance, "cap": solver.max_iterations}
+
+
 def _base_solver(sweep_dir: Path) -> dict:
+    """The base config's (dt, tolerance, cap) with the sweep's ``set`` values over it."""
     info = json.loads((sweep_dir / "sweep.json").read_text())
-    base = yaml.safe_load((sweep_dir / info["base"]).read_text())
-    s = base["solver"]
-    vals = {"dt": float(s["dt"]), "tolerance": float(s.get("tolerance", 1.666e-4)),
-            "cap": int(s.get("max_iterations", 10000))}  # fmt: skip
-    for k, v in info.get("set", {}).items():
-        if k in KEYS:
-            vals[KEYS[k]] = v
+    vals = _solver_values(sweep_dir / info["base"])
+    vals.update({KEYS[k]: v for k, v in info.get("set", {}).items() if k in KEYS})
     return vals
 
 
@@ -72,11 +75,8 @@ def front(sweep_dir: Path) -> pd.DataFrame:
     members["replica"] = members["member"].str.extract(r"-r(\d+)$")[0].astype(int)
     members["unconverged"] = members["member"].map(_unconverged_share(sweep_dir, members))
     base = _base_solver(sweep_dir)
-    eff = []
-    for s in ens["setting"]:
-        v = dict(base)
-        v.update({KEYS[k]: x for k, x in json.loads(s).items() if k in KEYS})
-        eff.append(v)
+    first = members.groupby("setting", sort=False)["member"].first()  # its config: the setting's
+    eff = [_solver_values(sweep_dir / "members" / f"{first[s]}.yaml") for s in ens["setting"]]
     ens = ens.assign(dt=[v["dt"] for v in eff], tolerance=[v["tolerance"] for v in eff],
                      cap=[v["cap"] for v in eff])  # fmt: skip
     series = {

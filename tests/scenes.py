@@ -20,8 +20,8 @@ def disk_column(n=10, d=0.025, mu=0.4, dt=1e-3, tol=1e-6, relaxation=1.0):
         **specs(
             gravity=(0.0, -9.81),
             dt=dt,
-            mu_grain=mu,
-            mu_wall=mu,
+            grain_grain=mu,
+            grain_wall=mu,
             tolerance=tol,
             relaxation=relaxation,
         ),
@@ -51,7 +51,7 @@ def disk_box(n=200, seed=0, mu=0.4, dt=1e-3, speed=0.5, ratio=2.0, tol=1e-5, box
         density=2600.0,
         wall_name=walls,
         wall_normal=normals,
-        **specs(dt=dt, mu_grain=mu, mu_wall=mu, tolerance=tol),
+        **specs(dt=dt, grain_grain=mu, grain_wall=mu, tolerance=tol),
     )
     v = rng.normal(size=(n, 2)) * speed
     data = make_data(model, x=x, y=y, vx=v[:, 0], vy=v[:, 1], omega=rng.normal(size=n) * 5,
@@ -78,7 +78,7 @@ def piston_box(n=100, seed=1, force=50.0, wall_mass=10.0, dt=1e-3):
         wall_normal=[[0, 1], [0, -1], [1, 0], [-1, 0]],
         wall_mode=[0, WALL_FORCE, 0, 0],
         wall_mass=[0, wall_mass, 0, 0],
-        **specs(dt=dt, mu_grain=0.4, mu_wall=0.0, tolerance=1e-5),
+        **specs(dt=dt, grain_grain=0.4, grain_wall=0.0, tolerance=1e-5),
     )
     data = make_data(model, x=x, y=y, wall_point=[[0, 0], [0, L + 0.01], [0, 0], [L, 0]],
                      wall_force=[0, force, 0, 0])  # fmt: skip

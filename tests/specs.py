@@ -16,14 +16,15 @@ from cdsim.config import Friction, SolverSpec
 def specs(
     *,
     dt: float = 1e-3,
-    mu_grain: float = 0.4,
-    mu_wall: float = 0.0,
+    grain_grain: float = 0.4,
+    grain_wall: float = 0.0,
     gravity: tuple[float, float] = (0.0, 0.0),
     **solver: Any,
 ) -> dict[str, Any]:
-    """``solver=``, ``friction=`` and ``gravity=`` keywords of :func:`make_model`."""
+    """``solver=``, ``friction=`` and ``gravity=`` keywords of :func:`make_model`; the
+    friction keywords are the config's ``friction.grain_grain`` and ``grain_wall``."""
     return {
         "solver": SolverSpec(dt=dt, **solver),
-        "friction": Friction(grain_grain=mu_grain, grain_wall=mu_wall),
+        "friction": Friction(grain_grain=grain_grain, grain_wall=grain_wall),
         "gravity": gravity,
     }

@@ -551,7 +551,7 @@ def settling(n: int = 150, steps: int = 300, dt: float = 1e-2, presettle: int = 
     x, y = random_placement(diam, width, height, seed)
     walls = BOX_NAMES[:1] + BOX_NAMES[2:]  # no top wall
     kw = dict(wall_name=walls, wall_normal=BOX_NORMALS[:1] + BOX_NORMALS[2:], gravity=(0.0, -G),
-              mu_grain=0.4, mu_wall=0.4)  # fmt: skip
+              grain_grain=0.4, grain_wall=0.4)  # fmt: skip
     pts = np.delete(box_points(width, height), 1, axis=0)
     model = _disks(diam, dt=1e-3 if presettle else dt, **kw)
     data = make_data(model, x=x, y=y, wall_point=pts)
@@ -582,8 +582,8 @@ def closed_box(n: int = 250, steps: int = 400, mu: float = 0.4, ratio: float = 1
     side = math.sqrt(np.sum(np.pi * diam**2 / 4) / fraction)
     side = max(side, 1.2 * diam.max())
     x, y = random_placement(diam, side, side, seed)
-    model = _disks(diam, wall_name=BOX_NAMES, wall_normal=BOX_NORMALS, mu_grain=mu, mu_wall=mu,
-                   dt=1e-3)  # fmt: skip
+    model = _disks(diam, wall_name=BOX_NAMES, wall_normal=BOX_NORMALS, grain_grain=mu,
+                   grain_wall=mu, dt=1e-3)  # fmt: skip
     vx, vy, om = _random_velocities(n, seed, speed, 0.5 * diam)
     data = make_data(model, x=x, y=y, vx=vx, vy=vy, omega=om, wall_point=box_points(side, side))
     return Scene(name or f"closed box mu={mu:g}", model, data, steps, closed=True)
@@ -607,8 +607,8 @@ def mass_ratio_bed(n_small: int = 200, steps: int = 400, seed: int = 0) -> Scene
     y = np.concatenate([[bed_h + 0.51 * D, bed_h + 0.55 * D], ys])
     walls = BOX_NAMES[:1] + BOX_NAMES[2:]
     normals = BOX_NORMALS[:1] + BOX_NORMALS[2:]
-    model = _disks(diam, wall_name=walls, wall_normal=normals, gravity=(0.0, -G), mu_grain=0.4,
-                   mu_wall=0.4, dt=1e-3)  # fmt: skip
+    model = _disks(diam, wall_name=walls, wall_normal=normals, gravity=(0.0, -G), grain_grain=0.4,
+                   grain_wall=0.4, dt=1e-3)  # fmt: skip
     pts = np.delete(box_points(width, 1.0), 1, axis=0)
     data = make_data(model, x=x, y=y, wall_point=pts)
     return Scene("mass ratio 1000, gravity", model, data, steps, closed=False,
@@ -632,8 +632,8 @@ def wall_impact(rows: int = 10, cols: int = 20, steps: int = 500, speed: float =
     width = (cols + 1) * pitch + 0.001 + 1.5 * travel
     height = (rows - 1) * pitch * math.sqrt(3.0) / 2.0 + pitch
     model = _disks(diam, wall_name=BOX_NAMES, wall_normal=BOX_NORMALS,
-                   wall_mode=[WALL_FIXED, WALL_FIXED, WALL_VELOCITY, WALL_FIXED], mu_grain=0.4,
-                   mu_wall=0.4, dt=dt)  # fmt: skip
+                   wall_mode=[WALL_FIXED, WALL_FIXED, WALL_VELOCITY, WALL_FIXED], grain_grain=0.4,
+                   grain_wall=0.4, dt=dt)  # fmt: skip
     wv = np.zeros((4, 2))
     wv[2, 0] = speed
     data = make_data(model, x=x, y=y, wall_point=box_points(width, height), wall_velocity=wv)
@@ -644,7 +644,7 @@ def wall_impact(rows: int = 10, cols: int = 20, steps: int = 500, speed: float =
 def tall_column(n: int = 100, steps: int = 600, d: float = 0.02) -> Scene:
     """n equal disks stacked on a floor under gravity, touching, at rest."""
     model = _disks(np.full(n, d), wall_name=("floor",), wall_normal=[[0.0, 1.0]],
-                   gravity=(0.0, -G), mu_grain=0.4, mu_wall=0.4, dt=1e-3)  # fmt: skip
+                   gravity=(0.0, -G), grain_grain=0.4, grain_wall=0.4, dt=1e-3)  # fmt: skip
     data = make_data(model, x=np.zeros(n), y=d / 2 + d * np.arange(n), wall_point=[[0.0, 0.0]])
     return Scene(f"column of {n} disks", model, data, steps, closed=False,
                  note="gravity: not closed")  # fmt: skip
@@ -675,7 +675,11 @@ def pentagon_jam(n: int = 100, steps: int = 600, sigma: float = 1e4, seed: int =
         wall_mode=[WALL_FIXED, WALL_FORCE, WALL_FIXED, WALL_FIXED],
         wall_mass=[0.0, wall_mass, 0.0, 0.0],
         **specs(
-            mu_grain=0.4, mu_wall=0.0, dt=1e-3, gap_recovery_time=recovery, gap_recovery_slop=slop
+            grain_grain=0.4,
+            grain_wall=0.0,
+            dt=1e-3,
+            gap_recovery_time=recovery,
+            gap_recovery_slop=slop,
         ),
     )
     data = make_data(model, x=x, y=y, angle=ang, wall_point=box_points(width, height),
@@ -701,8 +705,8 @@ def initial_overlaps(rows: int = 14, cols: int = 14, steps: int = 400, overlap: 
     n = x.size
     width = float(x.max()) + R - overlap * R
     height = float(y.max()) + R - overlap * R
-    model = _disks(np.full(n, 2 * R), wall_name=BOX_NAMES, wall_normal=BOX_NORMALS, mu_grain=0.4,
-                   mu_wall=0.4, dt=1e-3, gap_recovery_time=recovery,
+    model = _disks(np.full(n, 2 * R), wall_name=BOX_NAMES, wall_normal=BOX_NORMALS, grain_grain=0.4,
+                   grain_wall=0.4, dt=1e-3, gap_recovery_time=recovery,
                    gap_recovery_slop=slop)  # fmt: skip
     vx, vy, om = _random_velocities(n, seed, speed, np.full(n, R))
     data = make_data(model, x=x, y=y, vx=vx, vy=vy, omega=om, wall_point=box_points(width, height))
@@ -722,7 +726,7 @@ def steady_piston(n: int = 200, steps: int = 3000, force: float = 100.0, seed: i
     diam = rng.uniform(0.02, 0.028, n)
     model = _disks(diam, wall_name=BOX_NAMES, wall_normal=BOX_NORMALS,
                    wall_mode=[WALL_FIXED, WALL_FORCE, WALL_FIXED, WALL_FIXED],
-                   wall_mass=[0.0, 10.0, 0.0, 0.0], mu_grain=0.4, mu_wall=0.0, dt=1e-3,
+                   wall_mass=[0.0, 10.0, 0.0, 0.0], grain_grain=0.4, grain_wall=0.0, dt=1e-3,
                    gap_recovery_time=recovery, gap_recovery_slop=slop)  # fmt: skip
     pts = box_points(L, L + 0.01)
     data = make_data(model, x=x, y=y, wall_point=pts, wall_force=[0.0, force, 0.0, 0.0])

@@ -36,7 +36,7 @@ def _dense_box(side=30, seed=4, top_force=0.0):
         wall_normal=[[0, 1], [0, -1], [1, 0], [-1, 0]],
         wall_mode=[0, WALL_FORCE if top_force else 0, 0, WALL_FORCE if top_force else 0],
         wall_mass=[0, 5.0, 0, 5.0],
-        **specs(mu_grain=0.4, mu_wall=0.4, tolerance=1e-6, threads=2),
+        **specs(grain_grain=0.4, grain_wall=0.4, tolerance=1e-6, threads=2),
     )
     data = make_data(
         model, x=(gx.ravel() + 0.5) * pitch, y=(gy.ravel() + 0.5) * pitch,

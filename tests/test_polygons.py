@@ -50,7 +50,7 @@ def _pentagon_on_floor(gravity=(0.0, -G), angle0=0.0, rotate=0.0):
         density=2600.0,
         wall_name=("floor",),
         wall_normal=[rot((0.0, 1.0))],
-        **specs(gravity=rot(gravity), dt=1e-3, mu_grain=0.5, mu_wall=0.5, tolerance=1e-10),
+        **specs(gravity=rot(gravity), dt=1e-3, grain_grain=0.5, grain_wall=0.5, tolerance=1e-10),
     )
     x, y = rot((0.0, apothem))
     data = make_data(model, x=[x], y=[y], angle=[flat_bottom_angle(sides) + angle0 + rotate],
@@ -106,7 +106,7 @@ def _polygon_stack(n_squares=4, top_pentagon=True, rotate=0.0, mu=0.5):
         density=2600.0,
         wall_name=("floor",),
         wall_normal=[(-s, c)],
-        **specs(gravity=(G * s, -G * c), dt=1e-3, mu_grain=mu, mu_wall=mu, tolerance=1e-12),
+        **specs(gravity=(G * s, -G * c), dt=1e-3, grain_grain=mu, grain_wall=mu, tolerance=1e-12),
     )
     data = make_data(model, x=pos[:, 0], y=pos[:, 1], angle=np.array(ang) + rotate,
                      wall_point=[[0.0, 0.0]])  # fmt: skip
@@ -160,8 +160,8 @@ def test_square_on_incline_sticks_or_slides(alpha_deg, mu):
         **specs(
             gravity=(G * math.sin(alpha), -G * math.cos(alpha)),
             dt=1e-3,
-            mu_grain=mu,
-            mu_wall=mu,
+            grain_grain=mu,
+            grain_wall=mu,
             tolerance=1e-12,
         ),
     )

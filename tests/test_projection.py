@@ -28,8 +28,8 @@ def _floor_disks(y, gravity, recovery_time, d=D, slop=0.0):
         **specs(
             gravity=(0.0, gravity),
             dt=1e-3,
-            mu_grain=0.4,
-            mu_wall=0.4,
+            grain_grain=0.4,
+            grain_wall=0.4,
             tolerance=1e-10,
             gap_recovery_time=recovery_time,
             gap_recovery_slop=slop,
@@ -122,7 +122,7 @@ def test_a_free_pair_separates_in_position_only():
         sides=np.zeros(2),
         diameter=np.array(d),
         density=2600.0,
-        **specs(dt=1e-3, mu_grain=0.4, tolerance=1e-12, gap_recovery_time=t_rec),
+        **specs(dt=1e-3, grain_grain=0.4, tolerance=1e-12, gap_recovery_time=t_rec),
     )
     x1 = (d[0] + d[1]) / 2 - g
     data = make_data(model, x=[0.0, x1], y=[0.0, 0.0])

@@ -57,8 +57,8 @@ def test_disk_on_incline_rolls_or_slides(mu, rolls):
         **specs(
             gravity=(g * math.sin(alpha), -g * math.cos(alpha)),
             dt=1e-3,
-            mu_grain=mu,
-            mu_wall=mu,
+            grain_grain=mu,
+            grain_wall=mu,
             tolerance=1e-10,
         ),
     )
@@ -86,7 +86,7 @@ def test_head_on_impact_conserves_momentum():
         sides=[0, 0],
         diameter=d,
         density=2600.0,
-        **specs(dt=1e-3, mu_grain=0.4, tolerance=1e-12),
+        **specs(dt=1e-3, grain_grain=0.4, tolerance=1e-12),
     )
     data = make_data(model, x=[0.0, 0.05], y=[0.0, 0.0], vx=[1.5, -0.5])
     p0 = np.sum(model.body_mass * data.body_vx)
@@ -164,8 +164,8 @@ def _sunk_disk(recovery_time: float, sink: float, method: str = "velocity"):
         **specs(
             gravity=(0.0, -9.81),
             dt=1e-3,
-            mu_grain=0.4,
-            mu_wall=0.4,
+            grain_grain=0.4,
+            grain_wall=0.4,
             tolerance=1e-9,
             gap_recovery_time=recovery_time,
             gap_recovery=method,
@@ -238,7 +238,11 @@ def test_gap_recovery_separates_a_free_pair_at_the_stated_speed():
         diameter=np.full(2, d),
         density=2600.0,
         **specs(
-            dt=1e-3, mu_grain=0.4, tolerance=1e-12, gap_recovery_time=t_rec, gap_recovery="velocity"
+            dt=1e-3,
+            grain_grain=0.4,
+            tolerance=1e-12,
+            gap_recovery_time=t_rec,
+            gap_recovery="velocity",
         ),
     )
     data = make_data(model, x=[0.0, d - g], y=[0.0, 0.0])

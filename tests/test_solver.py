@@ -126,7 +126,7 @@ def _stepped_box(n, seed, polygons, steps, force=400.0, speed=0.5):
         wall_normal=[[0, 1], [0, -1], [1, 0], [-1, 0]],
         wall_mode=[0, WALL_FORCE, 0, 0],
         wall_mass=[0, 10.0, 0, 0],
-        **specs(dt=1e-3, mu_grain=0.4, mu_wall=0.3, tolerance=1e-5),
+        **specs(dt=1e-3, grain_grain=0.4, grain_wall=0.3, tolerance=1e-5),
     )
     data = make_data(
         model, x=(gx.ravel()[:n] + 0.5) * pitch, y=(gy.ravel()[:n] + 0.5) * pitch,

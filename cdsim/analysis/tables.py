@@ -30,7 +30,7 @@ import pandas as pd
 
 from cdsim.analysis.measures import NBINS, force_pdf_table, polar_table
 from cdsim.analysis.run_curves import select_records, summary_table
-from cdsim.io.files import atomic_write
+from cdsim.io.files import atomic_write, atomic_write_text
 
 COLUMNS_DOC = """\
 # Columns of the analysis tables
@@ -230,7 +230,7 @@ def analyze_run(
     atomic_write(paths["polar"], _csv(polar))
     atomic_write(paths["force_pdf"], _csv(pdf))
     atomic_write(paths["summary"], _csv(summary))
-    atomic_write(paths["columns"], lambda tmp: Path(tmp).write_text(COLUMNS_DOC))
+    atomic_write_text(paths["columns"], COLUMNS_DOC)
     return paths
 
 

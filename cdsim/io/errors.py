@@ -16,7 +16,7 @@ import errno
 import os
 from pathlib import Path
 
-from cdsim.io.journal import _journal_path
+from cdsim.io.journal import journal_path
 
 try:
     import resource
@@ -77,7 +77,7 @@ def resume_space_needed(path: str | os.PathLike) -> int:
     """
     path = Path(path)
     size = 0
-    for p in (path, _journal_path(path)):
+    for p in (path, journal_path(path)):
         try:
             size += p.stat().st_size
         except OSError:

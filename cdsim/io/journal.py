@@ -92,7 +92,8 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def _journal_path(path: Path) -> Path:
+def journal_path(path: Path) -> Path:
+    """The journal beside a run file (``RUN.h5.journal``), there while it is open."""
     return path.with_name(path.name + JOURNAL_SUFFIX)
 
 

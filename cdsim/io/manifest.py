@@ -12,7 +12,7 @@ import io
 import os
 from pathlib import Path
 
-from cdsim.io.files import atomic_write
+from cdsim.io.files import atomic_write_text
 
 MANIFEST_COLUMNS = (
     "member",
@@ -45,5 +45,4 @@ def write_manifest(outdir: Path, rows: dict[str, dict]) -> None:
     w.writeheader()
     for mid in sorted(rows):
         w.writerow({k: rows[mid].get(k, "") for k in MANIFEST_COLUMNS})
-    text = buf.getvalue()
-    atomic_write(outdir / "manifest.csv", lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+    atomic_write_text(outdir / "manifest.csv", buf.getvalue())

@@ -38,7 +38,7 @@ import numpy as np
 import yaml
 
 from cdsim.io.errors import RunFileError
-from cdsim.io.journal import JOURNAL_VERSION, _journal_path, _read_journal
+from cdsim.io.journal import JOURNAL_VERSION, _read_journal, journal_path
 from cdsim.io.layout import (
     FORMAT,
     SCHEMA_VERSION,
@@ -83,7 +83,7 @@ def _open_read(path: Path) -> tuple[h5py.File | None, bool]:
         # leaves it flagged "open", and its end may lie short of the space HDF5 had
         # reserved ("truncated"): the journal then says what is complete.
         left_open = "already open" in msg
-        if not left_open and not ("truncated" in msg and _journal_path(path).exists()):
+        if not left_open and not ("truncated" in msg and journal_path(path).exists()):
             raise RunFileError(f"{path}: truncated or unreadable HDF5 file ({msg})") from exc
     return None, False
 
@@ -96,7 +96,7 @@ def _open_left_open(path: Path) -> tuple[h5py.File, dict, list[dict]]:
     file the session began with, it is refused at once as damaged (HDF5's SWMR
     reader would retry a torn or missing object for minutes).
     """
-    journal = _journal_path(path)
+    journal = journal_path(path)
     header, entries = _read_journal(journal)
     if header is None:
         if journal.exists():

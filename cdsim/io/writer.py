@@ -50,12 +50,12 @@ from cdsim.io.journal import (
     _fsync_dir,
     _fsync_file,
     _journal_header,
-    _journal_path,
     _lock_path,
     _LockHeld,
     _release_lock,
     _remove_stale_tmps,
     _tmp_path,
+    journal_path,
 )
 from cdsim.io.layout import (
     CHUNK_CACHE_BYTES,
@@ -124,7 +124,7 @@ class RunWriter:
 
     def __init__(self, path: Path, *, fsync: bool = False) -> None:
         self.path = Path(path)
-        self._journal = _journal_path(self.path)
+        self._journal = journal_path(self.path)
         self._fsync = fsync
         self._f: h5py.File | None = None
         self._jfd: int | None = None

@@ -51,7 +51,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from cdsim.config import FreeStage, IsotropicStage, StageSpec
+from cdsim.config import IsotropicStage, StageSpec
 from cdsim.engine.model import (
     WALL_FIXED,
     WALL_FORCE,
@@ -280,19 +280,6 @@ def run_stage(
     masses ``wall_mass``. ``mean_diameter`` (m, by number) enters the inertia number.
     """
     kind, name, max_duration = spec.kind, spec.name, spec.max_duration
-    duration = until_eq = until_e1 = None
-    confining_stress = velocity = relaxation_time = 0.0
-    if isinstance(spec, FreeStage):
-        duration = spec.duration
-    elif isinstance(spec, IsotropicStage):
-        confining_stress = spec.confining_stress
-        strain_rate, relaxation_time = spec.strain_rate, spec.relaxation_time
-        stress_control_from = spec.stress_control_from
-        kinetic_tol, stress_tol = spec.until.kinetic_energy, spec.until.stress_error
-        checks, check_every = spec.until.checks, spec.until.check_every
-    else:
-        confining_stress, velocity = spec.confining_stress, spec.velocity
-        until_eq, until_e1, duration = spec.until.eq, spec.until.e1, spec.until.duration
     box = kind in ("isotropic", "biaxial")
     base = model
     if box:
@@ -301,20 +288,22 @@ def run_stage(
     warned = False
     warnings: list[str] = []  # issued since the last record, reported with the next one
     rate = 0.0
-    if kind == "isotropic":
-        rate = strain_rate or auto_strain_rate(base, state.l0, state.h0)
-    keep = math.exp(-h / relaxation_time) if relaxation_time > 0.0 else 1.0
+    keep = 1.0  # phase 0's relaxation of the grains toward the homothetic field, per step
+    if isinstance(spec, IsotropicStage):
+        rate = spec.strain_rate or auto_strain_rate(base, state.l0, state.h0)
+        if spec.relaxation_time > 0.0:
+            keep = math.exp(-h / spec.relaxation_time)
     while not state.done:
         if box:
-            set_box_forces(model, data, confining_stress)
+            set_box_forces(model, data, spec.confining_stress)
         if kind == "isotropic" and state.phase == 0:
             width, height = box_dimensions(data)
             r = data.wall_reaction
-            s_right = -r[RIGHT, 0] / height / confining_stress
-            s_top = -r[TOP, 1] / width / confining_stress
+            s_right = -r[RIGHT, 0] / height / spec.confining_stress
+            s_top = -r[TOP, 1] / width / spec.confining_stress
             if (
-                s_right >= stress_control_from
-                and s_top >= stress_control_from
+                s_right >= spec.stress_control_from
+                and s_top >= spec.stress_control_from
                 and jammed_share(model, data) >= JAMMED_SHARE
             ):
                 state.phase = 1
@@ -339,27 +328,27 @@ def run_stage(
             e2 = -math.log(width / state.l0)
         eps = 1e-12 * max(1.0, stage_time)
         if kind == "free":
-            if stage_time >= duration - 0.5 * h:
+            if stage_time >= spec.duration - 0.5 * h:
                 state.done, state.reason = True, "duration reached"
         elif kind == "isotropic" and state.phase == 1:
             state.load_sum += wall_loads(data, width, height)
             state.load_steps += 1
-            if state.steps % check_every == 0:
-                ke = active_kinetic_energy(model, data) / (confining_stress * width * height)
+            if state.steps % spec.until.check_every == 0:
+                ke = active_kinetic_energy(model, data) / (spec.confining_stress * width * height)
                 loads = state.load_sum / state.load_steps  # the mean since the last check
                 state.load_sum[:] = 0.0
                 state.load_steps = 0
-                err = max(abs(s / confining_stress - 1.0) for s in loads)
-                if ke < kinetic_tol and err < stress_tol:
+                err = max(abs(s / spec.confining_stress - 1.0) for s in loads)
+                if ke < spec.until.kinetic_energy and err < spec.until.stress_error:
                     state.ok_checks += 1
                 else:
                     state.ok_checks = 0
-                if state.ok_checks >= checks:
+                if state.ok_checks >= spec.until.checks:
                     state.done, state.reason = True, "equilibrium reached"
         elif kind == "biaxial":
             p = 0.5 * (sxx + syy)
             if p > 0:
-                rate = velocity / height
+                rate = spec.velocity / height
                 inertia = rate * mean_diameter * math.sqrt(model.density / p)
                 if inertia > QUASI_STATIC_LIMIT and not warned:
                     warnings.append(
@@ -367,12 +356,12 @@ def run_stage(
                         " not quasi-static"
                     )
                     warned = True
-            eq = e1 - e2
-            if until_eq is not None and eq >= until_eq - eps:
+            eq, until = e1 - e2, spec.until
+            if until.eq is not None and eq >= until.eq - eps:
                 state.done, state.reason = True, f"eq = {eq:.4f} reached"
-            elif until_e1 is not None and e1 >= until_e1 - eps:
+            elif until.e1 is not None and e1 >= until.e1 - eps:
                 state.done, state.reason = True, f"e1 = {e1:.4f} reached"
-            elif duration is not None and stage_time >= duration - 0.5 * h:
+            elif until.duration is not None and stage_time >= until.duration - 0.5 * h:
                 state.done, state.reason = True, "duration reached"
         if not state.done and max_duration is not None and stage_time >= max_duration - 0.5 * h:
             state.done = True
