@@ -20,4 +20,5 @@ settings:
   - {solver.tolerance: 5.0e-5}
   - {solver.tolerance: 1.0e-3}
   - {solver.max_iterations: 100}
+  - {solver.tolerance: 1.0e-4}
 replicas: {seeds: [1, 2, 3, 4, 5, 6, 7, 8], perturb: 1.0e-6}

@@ -1,5 +1,6 @@
-# The shape study's sample size: S1 at 1000 grains (configs/small/pentagons.yaml otherwise), seeds 1-3.
+# The shape study's sample size: S1 at 1000 and 2000 grains (configs/small/pentagons.yaml otherwise), seeds 1-3.
 base: ../small/pentagons.yaml
 settings:
   - {sample.count: 1000}
+  - {sample.count: 2000}
 replicas: {seeds: [1, 2, 3]}

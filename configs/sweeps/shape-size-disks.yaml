@@ -1,0 +1,6 @@
+# The shape study's sample size: S2 at 1000 and 2000 grains (configs/small/disks.yaml otherwise), seeds 1-3.
+base: ../small/disks.yaml
+settings:
+  - {sample.count: 1000}
+  - {sample.count: 2000}
+replicas: {seeds: [1, 2, 3]}
