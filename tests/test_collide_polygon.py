@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from cdsim.config import DEFAULT_PARALLEL_TOLERANCE as PARALLEL_TOL
 from cdsim.engine.collide_polygon import (
     EDGE,
-    PARALLEL_TOL,
     polygon_disk,
     polygon_polygon,
     polygon_wall,
@@ -39,14 +39,14 @@ def _point_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(p - (a + t * (b - a))))
 
 
-def oracle(va: np.ndarray, vb: np.ndarray) -> dict:
+def oracle(va: np.ndarray, vb: np.ndarray, parallel_tol: float = PARALLEL_TOL) -> dict:
     """True signed distance of two convex CCW polygons and the expected contact kind.
 
     distance: for separated polygons the minimum over the vertex-edge distances both
     ways (brute force, no SAT), otherwise minus the minimum penetration depth (SAT
     over all edge normals). axis: the best separating axis (unit, from a to b).
     kind: edge-edge if the best face and the most anti-parallel face of the other
-    polygon are within PARALLEL_TOL of anti-parallel and their projections overlap.
+    polygon are within parallel_tol of anti-parallel and their projections overlap.
     """
     best = -np.inf
     for owner, (vp, vq) in enumerate(((va, vb), (vb, va))):
@@ -70,7 +70,7 @@ def oracle(va: np.ndarray, vb: np.ndarray) -> dict:
     r0, r1 = vp[face], vp[(face + 1) % len(vp)]
     s = [(vq[g] - r0) @ t, (vq[(g + 1) % len(vq)] - r0) @ t]
     overlap = min((r1 - r0) @ t, max(s)) - max(0.0, min(s))
-    kind = KIND_EDGE_EDGE if angle < PARALLEL_TOL and overlap > 0 else KIND_VERTEX_EDGE
+    kind = KIND_EDGE_EDGE if angle < parallel_tol and overlap > 0 else KIND_VERTEX_EDGE
     return {"distance": d, "axis": axis, "kind": kind, "penetration": best}
 
 
@@ -153,13 +153,14 @@ def verts(bodies: list[tuple], k: int) -> np.ndarray:
     return polygon_vertices_py(x, y, a, r, int(n))
 
 
-def run_pp(bodies, pairs, alert, cap=64):
+def run_pp(bodies, pairs, alert, cap=64, parallel_tol=PARALLEL_TOL):
     """Call polygon_polygon on a list of (i, j) pairs; returns (count, buffer)."""
     bx, by, ba, br, bs = scene(bodies)
     pi = np.array([p[0] for p in pairs], np.int32)
     pj = np.array([p[1] for p in pairs], np.int32)
     buf = ContactBuffer(cap)
-    c = polygon_polygon(pi, pj, len(pairs), bx, by, ba, br, bs, alert, *buf.arrays(), 0)
+    c = polygon_polygon(pi, pj, len(pairs), bx, by, ba, br, bs, alert, parallel_tol, *buf.arrays(),
+                        0)  # fmt: skip
     buf.count = max(c, 0)
     return c, buf
 
@@ -291,6 +292,33 @@ def test_tiny_rotation_switches_edge_edge_to_vertex_edge():
         assert (v_pt["x"], v_pt["y"]) == pytest.approx((e_pt["x"], e_pt["y"]), abs=3e-5)
     assert ve[0]["gap"] == min(p["gap"] for p in ve)
     assert ee[0]["gap"] - ee[1]["gap"] == pytest.approx(2 * h * 0.99 * PARALLEL_TOL, rel=2e-3)
+
+
+@pytest.mark.parametrize("parallel_tol", [1e-4, 5e-3, 0.02, 0.1])
+def test_parallel_tolerance_decides_edge_edge(parallel_tol):
+    """solver.parallel_tolerance: two faces tilted by d touch edge to edge exactly when
+    d < parallel_tol (the oracle's rule), each of the two points at its own exact gap;
+    otherwise every corner within alert gets a vertex-edge point."""
+    h, gap = 0.5, 0.01
+    r = h * math.sqrt(2)
+    a = face_angle(4, 0)
+    for d in (0.5 * parallel_tol, 2.0 * parallel_tol):
+        bodies = [(0.0, 0.0, a, r, 4), (2 * h + gap, 0.0, a + d, r, 4)]
+        c, buf = run_pp(bodies, [(0, 1)], alert=0.2, parallel_tol=parallel_tol)
+        pts = rows(buf)
+        want = oracle(verts(bodies, 0), verts(bodies, 1), parallel_tol)["kind"]
+        assert want == (KIND_EDGE_EDGE if d < parallel_tol else KIND_VERTEX_EDGE)
+        assert {p["kind"] for p in pts} == {want}
+        dist = oracle(verts(bodies, 0), verts(bodies, 1))["distance"]
+        assert min(p["gap"] for p in pts) == pytest.approx(dist, abs=1e-12)
+        if want == KIND_EDGE_EDGE:
+            # j's face, turned by d about j's centre, clipped to i's face (|y| <= h): its
+            # lower end at y = -h, its upper at y = h (cos d - sin d); the gaps differ by
+            # the slope tan d over that span
+            gaps = sorted(p["gap"] for p in pts)
+            assert len(pts) == 2
+            span = h * (1.0 + math.cos(d) - math.sin(d))
+            assert gaps[1] - gaps[0] == pytest.approx(span * math.tan(d), rel=1e-9)
 
 
 def _crossing_squares(dx: float = 0.0, tilt: float = 0.2) -> list[tuple]:
@@ -613,7 +641,7 @@ def test_polygon_polygon_writes_from_start():
     buf.i[:] = 99
     pi = np.array([0, 0], np.int32)
     pj = np.array([1, 2], np.int32)
-    c = polygon_polygon(pi, pj, 2, bx, by, ba, br, bs, 0.1, *buf.arrays(), 3)
+    c = polygon_polygon(pi, pj, 2, bx, by, ba, br, bs, 0.1, PARALLEL_TOL, *buf.arrays(), 3)
     assert c == 5
     assert list(buf.i[:6]) == [99, 99, 99, 0, 0, 99]
 

@@ -284,6 +284,8 @@ def test_frozen_tuples_and_hash(tmp_path: Path) -> None:
     rec = parse_config(_mutated("bodies", "solver.gap_recovery_time", 0.5))
     assert rec.solver.gap_recovery_time == 0.5
     assert config_hash(rec) != digest
+    wide = parse_config(_mutated("bodies", "solver.parallel_tolerance", 0.02))
+    assert wide.solver.parallel_tolerance == 0.02 and config_hash(wide) != digest
     # an option added later, at its neutral value, is left out of the hash: the canonical
     # JSON of the config without it (what a run file written before it existed holds)
     assert config.solver.gap_recovery == "position"
@@ -292,7 +294,7 @@ def test_frozen_tuples_and_hash(tmp_path: Path) -> None:
     canon = dataclasses.asdict(config)
     del canon["text"], canon["source"], canon["initial"]  # initial: None, added later
     del canon["solver"]["gap_recovery_time"], canon["solver"]["gap_recovery"]
-    del canon["solver"]["gap_recovery_slop"]
+    del canon["solver"]["gap_recovery_slop"], canon["solver"]["parallel_tolerance"]
     # a stage as every run file's hash has seen it: all stage keys, None where its kind
     # has none (relaxation_time at its default), stress_control_from left out at None
     canon["stages"] = [
@@ -524,6 +526,10 @@ BAD = [
      ["position", "velocity", "'impulse'"]),
     ("sample", "solver.gap_recovery_slop", -1e-4, "solver.gap_recovery_slop",
      ["must be a number >= 0", "got -0.0001"]),
+    ("sample", "solver.parallel_tolerance", 0, "solver.parallel_tolerance",
+     ["must be a number in (0, 0.1]", "got 0"]),
+    ("sample", "solver.parallel_tolerance", 0.2, "solver.parallel_tolerance",
+     ["must be a number in (0, 0.1]", "got 0.2"]),
     ("sample", "stages[0].relaxation_time", -1, "stages[0].relaxation_time",
      ["must be a number >= 0", "got -1"]),
     ("sample", "stages[0].relaxation_time", "fast", "stages[0].relaxation_time",

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from specs import specs
 
+from cdsim.config import DEFAULT_PARALLEL_TOLERANCE
 from cdsim.engine import partition
 from cdsim.engine.collide_polygon import polygon_polygon
 from cdsim.engine.contacts import KIND_EDGE_EDGE, KIND_POLYGON_WALL, ContactBuffer
@@ -215,7 +216,7 @@ def _random_polygons(n, seed, sides=5):
 def _points(pairs, x, y, a, r, k, alert):
     buf = ContactBuffer(16 * x.size + 64)
     c = polygon_polygon(pairs[0], pairs[1], pairs.shape[1], x, y, a, r, k, alert,
-                        *buf.arrays(), 0)  # fmt: skip
+                        DEFAULT_PARALLEL_TOLERANCE, *buf.arrays(), 0)  # fmt: skip
     return {(int(buf.i[q]), int(buf.j[q]), int(buf.fa[q]), int(buf.fb[q])) for q in range(c)}
 
 

@@ -70,6 +70,9 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
       norm                       quad | max                              quad
       alert                      number > 0, m                           - (engine picks)
       verlet_skin                number >= 0, m                          - (engine picks)
+      parallel_tolerance         number in (0, 0.1], rad: two polygon    1.0e-3
+                                 faces closer to anti-parallel touch
+                                 edge to edge (two points)
       relaxation                 number in (0, 2), NLGS relaxation        1.0
                                  (LMGC90's RELAX; 1 = plain NLGS)
       gap_recovery_time          number >= 0, s: each step removes       0 (off)
@@ -169,6 +172,7 @@ DEFAULT_TOLERANCE = 1.666e-4  # NLGS convergence criterion (dimensionless)
 DEFAULT_MAX_ITERATIONS = 10000
 DEFAULT_THETA = 0.5
 DEFAULT_NORM = "quad"
+DEFAULT_PARALLEL_TOLERANCE = 1.0e-3  # rad: faces closer to anti-parallel touch edge to edge
 DEFAULT_RELAXATION = 1.0  # NLGS relaxation factor
 DEFAULT_GAP_RECOVERY_TIME = 0.0  # s; 0: a penetration is never pushed apart
 DEFAULT_GAP_RECOVERY = (
@@ -287,6 +291,7 @@ class SolverSpec:
     norm: str = DEFAULT_NORM  # "quad" | "max"
     alert: float | None = None  # m; None: the engine picks
     verlet_skin: float | None = None  # m; None: the engine picks
+    parallel_tolerance: float = DEFAULT_PARALLEL_TOLERANCE  # rad, polygon edge-edge test
     relaxation: float = DEFAULT_RELAXATION  # NLGS relaxation omega in (0, 2)
     gap_recovery_time: float = DEFAULT_GAP_RECOVERY_TIME  # s; 0: off
     gap_recovery: str = DEFAULT_GAP_RECOVERY  # "position" | "velocity"
@@ -917,6 +922,9 @@ def _parse_solver(top: _Section) -> SolverSpec:
         norm=s.get("norm", _choice(NORM_NAMES), DEFAULT_NORM),
         alert=s.get("alert", _POSITIVE, None),
         verlet_skin=s.get("verlet_skin", _NON_NEGATIVE, None),
+        parallel_tolerance=s.get(
+            "parallel_tolerance", _number(0.0, 0.1, lo_open=True), DEFAULT_PARALLEL_TOLERANCE
+        ),  # fmt: skip
         relaxation=s.get(
             "relaxation", _number(0.0, 2.0, lo_open=True, hi_open=True), DEFAULT_RELAXATION
         ),  # fmt: skip
@@ -1290,6 +1298,7 @@ NEUTRAL_ADDITIONS = {
     ("solver", "gap_recovery_time"): 0.0,
     ("solver", "gap_recovery"): DEFAULT_GAP_RECOVERY,
     ("solver", "gap_recovery_slop"): 0.0,
+    ("solver", "parallel_tolerance"): DEFAULT_PARALLEL_TOLERANCE,
 }
 # Stage keys added later, with the value every run file written before them had: an
 # isotropic stage switched to stress control at 0.9 sigma0; other kinds have none (None).

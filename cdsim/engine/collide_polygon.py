@@ -60,18 +60,19 @@ because the closest point of the Minkowski difference lies on the edge of the
 best axis). So a vertex-edge ``gap`` is exact in both cases.
 
 Edge-edge when the two faces are nearly parallel: the angle between ``m_ref`` and
-``-m_inc`` is below PARALLEL_TOL (1e-3 rad, tested as ``|m_ref x m_inc| <
-sin(PARALLEL_TOL)``; the two ends of a face of length L then differ in gap by at
-most ``L * 1e-3``) and their projections on the reference face overlap over more
-than OVERLAP_EPS times the reference face length. The incident face is clipped to
-the side lines of the reference face; each end gets its own gap along the common
-normal (the reference normal), so the two points are exact for the tilted faces.
-The pair is emitted when the smaller of the two gaps is below ``alert``.
+``-m_inc`` is below ``parallel_tol`` (``solver.parallel_tolerance``, 1e-3 rad by
+default, tested as ``|m_ref x m_inc| < sin(parallel_tol)``; the two ends of a face of
+length L then differ in gap by at most ``L * parallel_tol``) and their projections on
+the reference face overlap over more than OVERLAP_EPS times the reference face
+length. The incident face is clipped to the side lines of the reference face; each
+end gets its own gap along the common normal (the reference normal), so the two
+points are exact for the tilted faces. The pair is emitted when the smaller of the two
+gaps is below ``alert``.
 
 Otherwise vertex-edge, one point for every vertex of either polygon within ``alert``
 of the other polygon (a vertex left without a point can sink unchecked: two
 crossing edges put a corner of each polygon inside the other, an edge tilted by
-more than PARALLEL_TOL brings both its ends within alert, a corner in a corner with
+more than parallel_tol brings both its ends within alert, a corner in a corner with
 an edge along an edge puts three vertices inside):
 
 1. The primary point, first: the deepest vertex of the incident polygon against the
@@ -123,9 +124,7 @@ from .contacts import (
 )
 
 EDGE = 32  # feature offset of an edge index (vertex k -> k, edge k -> k + EDGE)
-PARALLEL_TOL = 1.0e-3  # rad: faces closer to anti-parallel than this touch edge to edge
 OVERLAP_EPS = 1.0e-9  # relative overlap length below which parallel faces are vertex-edge
-_SIN_PARALLEL = math.sin(PARALLEL_TOL)
 
 
 def _trig_table() -> np.ndarray:
@@ -245,8 +244,8 @@ def polygon_frames(
 @jit.kernel
 def polygon_polygon(
     pair_i, pair_j, n_pairs, body_x, body_y, body_angle, body_radius, body_sides, alert,
-    out_i, out_j, out_kind, out_slot, out_fa, out_fb, out_x, out_y, out_nx, out_ny, out_gap,
-    start,
+    parallel_tol, out_i, out_j, out_kind, out_slot, out_fa, out_fb, out_x, out_y, out_nx,
+    out_ny, out_gap, start,
 ):  # fmt: skip
     """Contact points of polygon pairs: :func:`polygon_frames` then :func:`polygon_polygon_framed`.
 
@@ -264,15 +263,15 @@ def polygon_polygon(
                    fmy)  # fmt: skip
     return polygon_polygon_framed(
         pair_i, pair_j, n_pairs, body_x, body_y, body_radius, body_sides, fvx, fvy, fmx, fmy,
-        alert, out_i, out_j, out_kind, out_slot, out_fa, out_fb, out_x, out_y, out_nx, out_ny,
-        out_gap, start,
+        alert, parallel_tol, out_i, out_j, out_kind, out_slot, out_fa, out_fb, out_x, out_y,
+        out_nx, out_ny, out_gap, start,
     )  # fmt: skip
 
 
 @jit.kernel
 def polygon_polygon_framed(
     pair_i, pair_j, n_pairs, body_x, body_y, body_radius, body_sides,
-    frame_vx, frame_vy, frame_mx, frame_my, alert,
+    frame_vx, frame_vy, frame_mx, frame_my, alert, parallel_tol,
     out_i, out_j, out_kind, out_slot, out_fa, out_fb, out_x, out_y, out_nx, out_ny, out_gap,
     start,
 ):  # fmt: skip
@@ -283,11 +282,11 @@ def polygon_polygon_framed(
 
     Shapes: pair_i, pair_j (>= n_pairs,) int; body_* (n_bodies,); out_* (capacity,).
     Per pair whose gap is below ``alert`` (see the module docstring): two edge-edge
-    points (nearly parallel faces), or vertex-edge points, the primary one first and
-    one more for every other vertex of either polygon within ``alert`` of the other
-    (usually one or two points in all, at most the sides of both polygons); the normal
-    points from pair_i[k] to pair_j[k]. Pairs whose circumscribed circles are ``alert``
-    apart or more are skipped. Returns the new count or -1 on overflow. Raises
+    points (faces within ``parallel_tol`` rad of anti-parallel), or vertex-edge points,
+    the primary one first and one more for every other vertex of either polygon within
+    ``alert`` of the other (usually one or two points in all, at most the sides of both
+    polygons); the normal points from pair_i[k] to pair_j[k]. Pairs whose circumscribed
+    circles are ``alert`` apart or more are skipped. Returns the new count or -1 on overflow. Raises
     ValueError for a body with fewer than 3 or more than MAX_SIDES sides.
 
     Cost: vertices and normals read from the frames (no trig call per pair), SAT
@@ -298,6 +297,7 @@ def polygon_polygon_framed(
     (``R + alert``) before its n face products.
     """
     cap = out_i.shape[0]
+    sin_parallel = math.sin(parallel_tol)
     vx = np.empty((2, MAX_SIDES))
     vy = np.empty((2, MAX_SIDES))
     mx = np.empty((2, MAX_SIDES))
@@ -405,7 +405,7 @@ def polygon_polygon_framed(
         i1x = vx[q, g1]
         i1y = vy[q, g1]
         sgn = 1.0 if p == 0 else -1.0  # reference normal -> normal from i to j
-        if abs(mfx * mgy - mfy * mgx) < _SIN_PARALLEL:
+        if abs(mfx * mgy - mfy * mgx) < sin_parallel:
             # clip the incident face to the side lines of the reference face
             tx = -mfy
             ty = mfx

@@ -67,6 +67,7 @@ class Model:
     norm: int  # NORM_QUAD or NORM_MAX
     alert: float  # m: contact points with a predicted gap below it enter the solve
     verlet_skin: float  # m: Verlet skin of the candidate lists
+    parallel_tolerance: float  # rad: polygon faces closer to anti-parallel touch edge to edge
     relaxation: float  # NLGS relaxation factor omega in (0, 2)
     gap_recovery_time: float  # s: penetrations lose dt/T of themselves a step; 0: never
     gap_recovery: str  # "position": cdsim.engine.projection; "velocity": bias in the law
@@ -183,6 +184,7 @@ class SolverSettings(Protocol):
     norm: str
     alert: float | None
     verlet_skin: float | None
+    parallel_tolerance: float
     relaxation: float
     threads: int
     gap_recovery_time: float
@@ -272,6 +274,7 @@ def make_model(
         norm=NORM_NAMES.index(solver.norm),
         alert=float(solver.alert) if solver.alert is not None else 0.1 * rmin,
         verlet_skin=float(solver.verlet_skin) if solver.verlet_skin is not None else 0.5 * rmin,
+        parallel_tolerance=float(solver.parallel_tolerance),
         relaxation=float(solver.relaxation),
         gap_recovery_time=float(solver.gap_recovery_time),
         gap_recovery=GAP_RECOVERY_METHODS[GAP_RECOVERY_METHODS.index(solver.gap_recovery)],

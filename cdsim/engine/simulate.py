@@ -163,7 +163,7 @@ def _narrow_phase(model: Model, data: Data, buf: ContactBuffer, alert: float) ->
         p = data.work.pairs_pp
         c = cp.polygon_polygon_framed(
             p[0], p[1], p.shape[1], data.body_x, data.body_y, model.body_radius,
-            model.body_sides, f[0], f[1], f[2], f[3], alert, *out, c,
+            model.body_sides, f[0], f[1], f[2], f[3], alert, model.parallel_tolerance, *out, c,
         )  # fmt: skip
         if c < 0:
             return c
