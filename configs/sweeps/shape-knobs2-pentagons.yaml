@@ -1,5 +1,5 @@
 # The shape study's remaining knobs on S1 (docs/shape-study.md) at 400 grains, each alone against
-# configs/small/pentagons.yaml, seeds 1-4 (paired with shape-seeds-pentagons.yaml's first four):
+# configs/small/pentagons.yaml, seeds 1-3 (paired with shape-seeds-pentagons.yaml's first three):
 # - the walls' mass: 128 kg and 12800 kg for every wall (the auto mass gives the lateral walls
 #   1279 kg here, the top and bottom 617 kg; the top wall is velocity-driven in the shear);
 # - a looser start: the generated lattice at a solid fraction of 0.15 instead of the densest the generator places (0.272);
@@ -20,4 +20,4 @@ settings:
   - {solver.alert: 3.75e-3}
   - {solver.parallel_tolerance: 1.0e-4}
   - {solver.parallel_tolerance: 3.0e-2}
-replicas: {seeds: [1, 2, 3, 4]}
+replicas: {seeds: [1, 2, 3]}
