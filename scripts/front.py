@@ -8,21 +8,24 @@ its values over the base config's. Two series:
 - time step: the settings at the base tolerance and iteration cap; reference the
   smallest dt among them;
 - solver accuracy: the settings at the base dt (other tolerances and caps); reference
-  the smallest tolerance at the base cap.
+  the smallest tolerance, at the largest cap it was run with.
 
 The base setting belongs to both. For each setting, series and residual measure m
 (q/p, a, a_n, a_t):
 
     error = mean_setting - mean_reference,  se = sqrt(sem_setting^2 + sem_reference^2)
 
-(independent ensembles; ``paired_*`` is the mean and standard error of the per-replica
-differences, the replicas of one index sharing their perturbed start). A setting passes
+(independent ensembles; ``paired_*`` is the mean and standard error of the per-seed
+differences, the twins of one seed sharing their perturbed start). A sample's members may
+come from several sweeps of the same start and base solver (``DIR+DIR2``): they are pooled
+by their effective (dt, tolerance, cap). A setting passes
 when |error| <= 2 se and |error| < 0.02 in q/p and 0.04 in a, a_n, a_t for every measure;
 the recommended setting of a series is the cheapest (mean CPU seconds per member) that
 passes. The resolution reached is 2 se of the q/p difference. Unconverged steps (at the
 cap) are reported as a share of all steps.
 
-    python scripts/front.py runs/sweeps/front-pentagons runs/sweeps/front-disks
+    python scripts/front.py runs/sweeps/front-pentagons+runs/sweeps/front-pentagons-more \
+        runs/sweeps/front-disks
 
 Writes front.csv and front.png into the first directory's parent (runs/sweeps/).
 """
@@ -65,43 +68,66 @@ def _unconverged_share(sweep_dir: Path, members: pd.DataFrame) -> pd.Series:
         with read_run(sweep_dir / "members" / f"{m}.h5") as run:
             s = run.steps
             share[m] = float(s["unconverged_steps"].sum() / max(s["interval_steps"].sum(), 1))
-    return pd.Series(share)
+    return pd.Series(share, dtype=float)
 
 
-def front(sweep_dir: Path) -> pd.DataFrame:
-    """One row per (setting, series) of a front sweep directory."""
-    ens = pd.read_csv(sweep_dir / "ensemble.csv").copy()
-    members = pd.read_csv(sweep_dir / "members.csv").copy()
-    members["replica"] = members["member"].str.extract(r"-r(\d+)$")[0].astype(int)
-    members["unconverged"] = members["member"].map(_unconverged_share(sweep_dir, members))
-    base = _base_solver(sweep_dir)
-    first = members.groupby("setting", sort=False)["member"].first()  # its config: the setting's
-    eff = [_solver_values(sweep_dir / "members" / f"{first[s]}.yaml") for s in ens["setting"]]
-    ens = ens.assign(dt=[v["dt"] for v in eff], tolerance=[v["tolerance"] for v in eff],
-                     cap=[v["cap"] for v in eff])  # fmt: skip
+def _pooled_members(spec: str) -> tuple[pd.DataFrame, dict]:
+    """The members of one sample's sweeps (``DIR`` or ``DIR+DIR2+...``, the same start and
+    base solver), each with its effective (dt, tolerance, cap); and the first's base."""
+    dirs = [Path(s) for s in spec.split("+")]
+    base = _base_solver(dirs[0])
+    parts = []
+    for d in dirs:
+        if _base_solver(d) != base:
+            raise SystemExit(f"{d}: another base solver than {dirs[0]}; not pooled")
+        m = pd.read_csv(d / "members.csv").copy()
+        m = m[m["q_over_p"].notna()]
+        first = m.groupby("setting", sort=False)["member"].first()  # its config: the setting's
+        eff = {s: _solver_values(d / "members" / f"{first[s]}.yaml") for s in first.index}
+        for key in ("dt", "tolerance", "cap"):
+            m[key] = [eff[s][key] for s in m["setting"]]
+        m["unconverged"] = m["member"].map(_unconverged_share(d, m)).to_numpy(float)
+        parts.append(m)
+    return pd.concat(parts, ignore_index=True), base
+
+
+def front(spec: str) -> pd.DataFrame:
+    """One row per (solver setting, series) of a sample's front sweep directories."""
+    members, base = _pooled_members(spec)
+    setting = ["dt", "tolerance", "cap"]
+    rows = []
+    for key, g in members.groupby(setting, sort=False):
+        e = dict(zip(setting, key), n=len(g), cpu_seconds=g["cpu_seconds"].mean(),
+                 unconverged_share=g["unconverged"].mean())  # fmt: skip
+        for m in MEASURES:
+            v = g[m].to_numpy(float)
+            e[f"{m}_mean"], e[f"{m}_sd"] = float(v.mean()), float(v.std(ddof=1))
+            e[f"{m}_sem"] = e[f"{m}_sd"] / math.sqrt(v.size)
+        rows.append(e)
+    ens = pd.DataFrame(rows)
     series = {
         "time step": ens[(ens["tolerance"] == base["tolerance"]) & (ens["cap"] == base["cap"])],
         "solver accuracy": ens[ens["dt"] == base["dt"]],
     }
     refs = {
         "time step": series["time step"].sort_values("dt").iloc[0],
-        "solver accuracy": series["solver accuracy"][
-            series["solver accuracy"]["cap"] == base["cap"]
-        ]
-        .sort_values("tolerance")
+        "solver accuracy": series["solver accuracy"]
+        .sort_values(["tolerance", "cap"], ascending=[True, False])
         .iloc[0],
     }
-    rows = []
-    for name, part in series.items():
-        ref = refs[name]
-        ref_members = members[members["setting"] == ref["setting"]].set_index("replica")
+    by_setting = {k: g.set_index("seed") for k, g in members.groupby(setting, sort=False)}
+    out = []
+    name = Path(spec.split("+")[0]).name
+    for sname, part in series.items():
+        ref = refs[sname]
+        ref_members = by_setting[tuple(ref[setting])]
         for _, e in part.iterrows():
-            mine = members[members["setting"] == e["setting"]].set_index("replica")
-            row = {"sweep": sweep_dir.name, "series": name, "dt": e["dt"],
-                   "tolerance": e["tolerance"], "cap": int(e["cap"]),
-                   "reference": e["setting"] == ref["setting"], "n": int(e["n"]),
-                   "n_reference": int(ref["n"]), "cpu_seconds": e["cpu_seconds_mean"],
-                   "unconverged_share": float(mine["unconverged"].mean())}  # fmt: skip
+            mine = by_setting[tuple(e[setting])]
+            row = {"sweep": name, "series": sname, "dt": e["dt"], "tolerance": e["tolerance"],
+                   "cap": int(e["cap"]), "reference": bool((e[setting] == ref[setting]).all()),
+                   "n": int(e["n"]), "n_reference": int(ref["n"]),
+                   "cpu_seconds": e["cpu_seconds"],
+                   "unconverged_share": float(e["unconverged_share"])}  # fmt: skip
             ok = True
             common = mine.index.intersection(ref_members.index)
             for m, bound in MEASURES.items():
@@ -116,8 +142,8 @@ def front(sweep_dir: Path) -> pd.DataFrame:
                 )
                 ok &= bool(abs(err) <= 2 * se and abs(err) < bound)
             row["passes"] = ok
-            rows.append(row)
-    df = pd.DataFrame(rows)
+            out.append(row)
+    df = pd.DataFrame(out)
     df["resolution_q_over_p"] = 2 * df["q_over_p_se"]
     return df
 
@@ -128,13 +154,13 @@ def _label(r: pd.Series) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("dirs", nargs="+", type=Path)
+    ap.add_argument("dirs", nargs="+", help="a sample's sweep directory, or several joined by +")
     ap.add_argument("--figure", type=Path, help="also save the figure here (docs/images/front.png)")
     ap.add_argument("--markdown", action="store_true", help="also print the table as markdown")
     args = ap.parse_args()
     parts = [front(d) for d in args.dirs]
     df = pd.concat(parts, ignore_index=True)
-    out = args.dirs[0].parent
+    out = Path(args.dirs[0].split("+")[0]).parent
     df.to_csv(out / "front.csv", index=False)
 
     import matplotlib
