@@ -72,7 +72,7 @@ reproduce-pentagons reproduce-disks: reproduce-%: $(STAMP)
 ## sweeps on a LocalCluster (one worker per core); resumable: run it again to continue
 SHAPE_SWEEPS := shape-seeds-pentagons shape-seeds-disks shape-prep-mu0-pentagons-compaction \
 	shape-prep-mu0-pentagons shape-prep-mu0-disks-compaction shape-prep-mu0-disks \
-	shape-knobs-pentagons shape-size-pentagons
+	shape-knobs-pentagons shape-knobs2-pentagons shape-size-pentagons shape-size-disks
 shape-study: $(STAMP)
 	for s in $(SHAPE_SWEEPS); do $(BIN)/cdsim sweep configs/sweeps/$$s.yaml --analyze || exit 1; done
 
@@ -83,7 +83,10 @@ front: $(STAMP)
 	$(BIN)/cdsim sweep configs/sweeps/shape-seeds-disks.yaml
 	$(BIN)/cdsim sweep configs/sweeps/front-pentagons.yaml --analyze --eq-from 0.2
 	$(BIN)/cdsim sweep configs/sweeps/front-disks.yaml --analyze --eq-from 0.2
-	$(BIN)/python scripts/front.py runs/sweeps/front-pentagons runs/sweeps/front-disks --figure docs/images/front.png
+	$(BIN)/cdsim sweep configs/sweeps/front-pentagons-more.yaml --analyze --eq-from 0.2
+	$(BIN)/cdsim sweep configs/sweeps/front-disks-more.yaml --analyze --eq-from 0.2
+	$(BIN)/python scripts/front.py runs/sweeps/front-pentagons+runs/sweeps/front-pentagons-more \
+		runs/sweeps/front-disks+runs/sweeps/front-disks-more --figure docs/images/front.png
 
 bench: $(STAMP)
 	$(BIN)/python scripts/bench_engine.py
