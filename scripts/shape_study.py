@@ -25,7 +25,8 @@ import numpy as np
 import pandas as pd
 
 # (row label, sweep directory, setting filter or None) per shape; the first row of each
-# shape is its baseline
+# shape is its baseline. Rows in UNPAIRED are other packings (another size): no paired change.
+K2 = "shape-knobs2-pentagons"
 ROWS = {
     "S1 pentagons": [
         ("baseline (configs/small/pentagons.yaml)", "shape-seeds-pentagons", None),
@@ -33,13 +34,26 @@ ROWS = {
         ("Moreau's gap law alone (no projection)", "shape-knobs-pentagons",
          {"solver.gap_recovery_time": 0.0}),
         ("loading rate 5 cm/s", "shape-knobs-pentagons", {"stages.shear.velocity": 0.05}),
-        ("1000 grains", "shape-size-pentagons", None),
+        ("walls' mass 128 kg", K2, {"sample.wall_mass": 128.0}),
+        ("walls' mass 12800 kg", K2, {"sample.wall_mass": 12800.0}),
+        ("looser start (lattice at 0.15)", K2, {"sample.packing_fraction": 0.15}),
+        ("faster compaction (2.0 1/s)", K2, {"stages.compaction.strain_rate": 2.0}),
+        ("stricter end of compaction", K2, {"stages.compaction.until.checks": 40}),
+        ("alert 3.75e-4 m", K2, {"solver.alert": 3.75e-4}),
+        ("alert 3.75e-3 m", K2, {"solver.alert": 3.75e-3}),
+        ("parallel tolerance 1e-4 rad", K2, {"solver.parallel_tolerance": 1.0e-4}),
+        ("parallel tolerance 3e-2 rad", K2, {"solver.parallel_tolerance": 3.0e-2}),
+        ("1000 grains", "shape-size-pentagons", {"sample.count": 1000}),
+        ("2000 grains", "shape-size-pentagons", {"sample.count": 2000}),
     ],
     "S2 disks": [
         ("baseline (configs/small/disks.yaml)", "shape-seeds-disks", None),
         ("frictionless preparation (mu 0, then 0.4)", "shape-prep-mu0-disks", None),
+        ("1000 grains", "shape-size-disks", {"sample.count": 1000}),
+        ("2000 grains", "shape-size-disks", {"sample.count": 2000}),
     ],
 }  # fmt: skip
+UNPAIRED = ("1000 grains", "2000 grains")
 RESIDUAL = ("q_over_p", "q_over_p_walls", "a", "an", "at", "al", "z", "phi", "share_edge_edge")
 COMPACTED = ("phi_0", "z_0", "q_over_p_0", "q_over_p_walls_0")
 
@@ -90,7 +104,7 @@ def tables(sweeps: Path, measures: tuple[str, ...]) -> tuple[str, pd.DataFrame]:
                 mean, se, n = _stat(m[c]) if c in m else (math.nan, math.nan, 0)
                 rec[c] = (mean, se, n)
                 text = _fmt(mean, se)
-                if k > 0 and base is not None and c in m and c in base:
+                if k > 0 and base is not None and c in m and c in base and label not in UNPAIRED:
                     paired = base.set_index("seed")[c].reindex(m["seed"]).to_numpy(float)
                     d = m[c].to_numpy(float) - paired
                     if np.isfinite(d).sum() >= 2:
