@@ -72,7 +72,8 @@ reproduce-pentagons reproduce-disks: reproduce-%: $(STAMP)
 ## sweeps on a LocalCluster (one worker per core); resumable: run it again to continue
 SHAPE_SWEEPS := shape-seeds-pentagons shape-seeds-disks shape-prep-mu0-pentagons-compaction \
 	shape-prep-mu0-pentagons shape-prep-mu0-disks-compaction shape-prep-mu0-disks \
-	shape-knobs-pentagons shape-knobs2-pentagons shape-size-pentagons shape-size-disks
+	shape-knobs-pentagons shape-knobs2-pentagons shape-size-pentagons shape-size-disks \
+	shape-knobs-2000-pentagons
 shape-study: $(STAMP)
 	for s in $(SHAPE_SWEEPS); do $(BIN)/cdsim sweep configs/sweeps/$$s.yaml --analyze || exit 1; done
 

@@ -45,6 +45,7 @@ ROWS = {
         ("parallel tolerance 3e-2 rad", K2, {"solver.parallel_tolerance": 3.0e-2}),
         ("1000 grains", "shape-size-pentagons", {"sample.count": 1000}),
         ("2000 grains", "shape-size-pentagons", {"sample.count": 2000}),
+        ("looser start at 2000 grains", "shape-knobs-2000-pentagons", None),
     ],
     "S2 disks": [
         ("baseline (configs/small/disks.yaml)", "shape-seeds-disks", None),
@@ -54,6 +55,7 @@ ROWS = {
     ],
 }  # fmt: skip
 UNPAIRED = ("1000 grains", "2000 grains")
+PAIRED_WITH = {"looser start at 2000 grains": "2000 grains"}  # another row as the baseline
 RESIDUAL = ("q_over_p", "q_over_p_walls", "a", "an", "at", "al", "z", "phi", "share_edge_edge")
 COMPACTED = ("phi_0", "z_0", "q_over_p_0", "q_over_p_walls_0")
 
@@ -91,6 +93,7 @@ def tables(sweeps: Path, measures: tuple[str, ...]) -> tuple[str, pd.DataFrame]:
         head = ["knob", "n", "CPU s/member", *measures]
         lines += [f"### {shape}", "", "| " + " | ".join(head) + " |",
                   "|" + "---|" * len(head)]  # fmt: skip
+        seen: dict[str, pd.DataFrame] = {}
         for k, (label, name, setting) in enumerate(rows):
             m = _members(sweeps, name, setting)
             prep = sweeps / f"{name}-compaction"
@@ -99,13 +102,15 @@ def tables(sweeps: Path, measures: tuple[str, ...]) -> tuple[str, pd.DataFrame]:
             if m is None:
                 lines.append(f"| {label} | 0 (not run) |" + " |" * (len(head) - 2))
                 continue
+            seen[label] = m
+            ref = seen.get(PAIRED_WITH.get(label, ""), base)
             cells, rec = [label, str(len(m)), f"{m['cpu_seconds'].mean():.0f}"], {}
             for c in measures:
                 mean, se, n = _stat(m[c]) if c in m else (math.nan, math.nan, 0)
                 rec[c] = (mean, se, n)
                 text = _fmt(mean, se)
-                if k > 0 and base is not None and c in m and c in base and label not in UNPAIRED:
-                    paired = base.set_index("seed")[c].reindex(m["seed"]).to_numpy(float)
+                if k > 0 and ref is not None and c in m and c in ref and label not in UNPAIRED:
+                    paired = ref.set_index("seed")[c].reindex(m["seed"]).to_numpy(float)
                     d = m[c].to_numpy(float) - paired
                     if np.isfinite(d).sum() >= 2:
                         dm, dse, _ = _stat(d)
