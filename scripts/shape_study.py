@@ -3,10 +3,11 @@
 Reads members.csv of each sweep directory (written by `cdsim ensemble`, or `cdsim sweep
 --analyze`) and prints, per shape and knob, the ensemble mean +- standard error (ddof 1,
 sd / sqrt(n)) of the residual state (biaxial records with eq >= 0.25, the ensemble's
-default) and of the compacted state, and for each knob on S1 the change from the
-baseline with its standard error: paired by seed where the knob's members share the
-baseline's generated packings (seeds 1-4), so the packing-to-packing part of the scatter
-cancels (``d_paired``), and unpaired (``d``, independent ensembles).
+default) and of the compacted state, and for each knob the change ``d`` from its
+baseline with its standard error, paired by seed (the knob's members share the
+baseline's generated packings), so the packing-to-packing part of the scatter cancels.
+A row's baseline is its shape's first row, or the one PAIRED_WITH names; rows of other
+packings (another size) have none.
 
     python scripts/shape_study.py                 # runs/sweeps/shape-* -> docs/
     python scripts/shape_study.py --sweeps runs/sweeps --out docs
@@ -25,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 # (row label, sweep directory, setting filter or None) per shape; the first row of each
-# shape is its baseline. Rows in UNPAIRED are other packings (another size): no paired change.
+# shape is its baseline unless PAIRED_WITH names another row (None: other packings, no change)
 K2 = "shape-knobs2-pentagons"
 ROWS = {
     "S1 pentagons": [
@@ -54,8 +55,8 @@ ROWS = {
         ("2000 grains", "shape-size-disks", {"sample.count": 2000}),
     ],
 }  # fmt: skip
-UNPAIRED = ("1000 grains", "2000 grains")
-PAIRED_WITH = {"looser start at 2000 grains": "2000 grains"}  # another row as the baseline
+PAIRED_WITH = {"1000 grains": None, "2000 grains": None,
+               "looser start at 2000 grains": "2000 grains"}  # fmt: skip
 RESIDUAL = ("q_over_p", "q_over_p_walls", "a", "an", "at", "al", "z", "phi", "share_edge_edge")
 COMPACTED = ("phi_0", "z_0", "q_over_p_0", "q_over_p_walls_0")
 
@@ -103,13 +104,13 @@ def tables(sweeps: Path, measures: tuple[str, ...]) -> tuple[str, pd.DataFrame]:
                 lines.append(f"| {label} | 0 (not run) |" + " |" * (len(head) - 2))
                 continue
             seen[label] = m
-            ref = seen.get(PAIRED_WITH.get(label, ""), base)
+            ref = seen.get(PAIRED_WITH[label]) if label in PAIRED_WITH else base
             cells, rec = [label, str(len(m)), f"{m['cpu_seconds'].mean():.0f}"], {}
             for c in measures:
                 mean, se, n = _stat(m[c]) if c in m else (math.nan, math.nan, 0)
                 rec[c] = (mean, se, n)
                 text = _fmt(mean, se)
-                if k > 0 and ref is not None and c in m and c in ref and label not in UNPAIRED:
+                if k > 0 and ref is not None and c in m and c in ref:
                     paired = ref.set_index("seed")[c].reindex(m["seed"]).to_numpy(float)
                     d = m[c].to_numpy(float) - paired
                     if np.isfinite(d).sum() >= 2:
