@@ -73,7 +73,8 @@ reproduce-pentagons reproduce-disks: reproduce-%: $(STAMP)
 SHAPE_SWEEPS := shape-seeds-pentagons shape-seeds-disks shape-prep-mu0-pentagons-compaction \
 	shape-prep-mu0-pentagons shape-prep-mu0-disks-compaction shape-prep-mu0-disks \
 	shape-knobs-pentagons shape-knobs2-pentagons shape-size-pentagons shape-size-disks \
-	shape-knobs-2000-pentagons
+	shape-knobs-2000-pentagons shape-contact-2000-pentagons shape-size-4000-pentagons \
+	shape-size-4000-disks
 shape-study: $(STAMP)
 	for s in $(SHAPE_SWEEPS); do $(BIN)/cdsim sweep configs/sweeps/$$s.yaml --analyze || exit 1; done
 

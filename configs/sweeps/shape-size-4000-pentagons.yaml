@@ -1,0 +1,6 @@
+# The shape study's sample size: S1 at 4000 grains (configs/small/pentagons.yaml otherwise), seeds 1-3.
+base: ../small/pentagons.yaml
+set: {solver.tolerance: 1.666e-4}  # the tolerance this study was measured at (docs/shape-study.md)
+settings:
+  - {sample.count: 4000}
+replicas: {seeds: [1, 2, 3]}
