@@ -1,0 +1,8 @@
+# The shape study's compacted state of S2 (docs/shape-study.md, "The compacted state's isotropy"):
+# the compaction of configs/small/disks.yaml alone at 400 and 1000 grains, seeds 1-12 (at 400
+# grains seeds 1-6 are the packings of shape-seeds-disks.yaml at its compaction's end).
+base: bases/disks-compaction.yaml
+settings:
+  - {sample.count: 400}
+  - {sample.count: 1000}
+replicas: {seeds: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12]}
