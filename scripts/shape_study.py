@@ -1,7 +1,10 @@
 """The shape study's table and figures (docs/shape-study.md) from the sweeps of make shape-study.
 
-Reads members.csv of each sweep directory (written by `cdsim ensemble`, or `cdsim sweep
---analyze`) and prints, per shape and knob, the ensemble mean +- standard error (ddof 1,
+Reads members.csv of each sweep (written by `cdsim ensemble`, or `cdsim sweep --analyze`),
+first copying it and ensemble_curves.csv from the sweep directories that exist into
+docs/data/shape-study/<sweep>/ (kept in the repository, so the tables and the figures drawn
+from them come back without rerunning a sweep; the polar figure needs the run files), and
+prints, per shape and knob, the ensemble mean +- standard error (ddof 1,
 sd / sqrt(n)) of the residual state (biaxial records with eq >= 0.25, the ensemble's
 default) and of the compacted state, and for each knob the change ``d`` from its
 baseline with its standard error, paired by seed (the knob's members share the
@@ -12,7 +15,8 @@ packings (another size) have none.
     python scripts/shape_study.py                 # runs/sweeps/shape-* -> docs/
     python scripts/shape_study.py --sweeps runs/sweeps --out docs
 
-Writes docs/shape-study-table.md (the tables) and docs/images/shape-study-*.png.
+Writes docs/shape-study-table.md (the tables, the compacted state by size among them) and
+docs/images/shape-study-*.png.
 """
 
 from __future__ import annotations
@@ -47,29 +51,91 @@ ROWS = {
         ("1000 grains", "shape-size-pentagons", {"sample.count": 1000}),
         ("2000 grains", "shape-size-pentagons", {"sample.count": 2000}),
         ("looser start at 2000 grains", "shape-knobs-2000-pentagons", None),
+        ("parallel tolerance 1e-4 rad at 2000 grains", "shape-contact-2000-pentagons",
+         {"solver.parallel_tolerance": 1.0e-4}),
+        ("alert 3.75e-3 m at 2000 grains", "shape-contact-2000-pentagons",
+         {"solver.alert": 3.75e-3}),
+        ("4000 grains", "shape-size-4000-pentagons", None),
     ],
     "S2 disks": [
         ("baseline (configs/small/disks.yaml)", "shape-seeds-disks", None),
         ("frictionless preparation (mu 0, then 0.4)", "shape-prep-mu0-disks", None),
         ("1000 grains", "shape-size-disks", {"sample.count": 1000}),
         ("2000 grains", "shape-size-disks", {"sample.count": 2000}),
+        ("4000 grains", "shape-size-4000-disks", None),
     ],
 }  # fmt: skip
-PAIRED_WITH = {"1000 grains": None, "2000 grains": None,
-               "looser start at 2000 grains": "2000 grains"}  # fmt: skip
+AT_2000 = "2000 grains"
+PAIRED_WITH = {"1000 grains": None, "2000 grains": None, "4000 grains": None,
+               "looser start at 2000 grains": AT_2000,
+               "parallel tolerance 1e-4 rad at 2000 grains": AT_2000,
+               "alert 3.75e-3 m at 2000 grains": AT_2000}  # fmt: skip
+RATE = "stages.compaction.strain_rate"
+# the compacted state by size (the compaction-only sweeps, and the sheared sweeps' compaction);
+# the rows after a shape's 400-grain row pair with it where they share its packings
+COMPACTION_ROWS = {
+    "S1 pentagons": [
+        ("400 grains", "shape-compaction-pentagons", {"sample.count": 400, RATE: None}),
+        ("400 grains, homothetic phase at 0.2 1/s", "shape-compaction-pentagons",
+         {RATE: 0.2}),
+        ("400 grains, homothetic phase at 0.0676 1/s", "shape-compaction-pentagons",
+         {RATE: 0.0676}),
+        ("1000 grains", "shape-compaction-pentagons", {"sample.count": 1000}),
+        ("2000 grains", "shape-size-pentagons", {"sample.count": 2000}),
+        ("4000 grains", "shape-size-4000-pentagons", None),
+        ("14400 grains (configs/pentagons.yaml)", "shape-compaction-full-pentagons", None),
+    ],
+    "S2 disks": [
+        ("400 grains", "shape-compaction-disks", {"sample.count": 400, RATE: None}),
+        ("400 grains, homothetic phase at 0.2 1/s", "shape-compaction-disks",
+         {RATE: 0.2}),
+        ("1000 grains", "shape-compaction-disks", {"sample.count": 1000}),
+        ("2000 grains", "shape-size-disks", {"sample.count": 2000}),
+        ("4000 grains", "shape-size-4000-disks", None),
+        ("10000 grains (configs/disks.yaml)", "shape-compaction-full-disks", None),
+    ],
+}  # fmt: skip
+COMPACTION_PAIRED = {"1000 grains": None, "2000 grains": None, "4000 grains": None,
+                     "14400 grains (configs/pentagons.yaml)": None,
+                     "10000 grains (configs/disks.yaml)": None}  # fmt: skip
 RESIDUAL = ("q_over_p", "q_over_p_walls", "a", "an", "at", "al", "z", "phi", "share_edge_edge")
 COMPACTED = ("phi_0", "z_0", "q_over_p_0", "q_over_p_walls_0")
 
 
-def _members(sweeps: Path, name: str, setting: dict | None) -> pd.DataFrame | None:
-    path = sweeps / name / "members.csv"
+def _matches(setting: str, want: dict) -> bool:
+    """A member's setting (JSON) has every key of ``want`` at its value (None: not set)."""
+    got = json.loads(setting)
+    return all(k not in got if v is None else got.get(k) == v for k, v in want.items())
+
+
+def _members(data: Path, name: str, setting: dict | None) -> pd.DataFrame | None:
+    path = data / name / "members.csv"
     if not path.exists():
         return None
     m = pd.read_csv(path)
     if setting is not None:
-        keep = [json.loads(s) == {**json.loads(s), **setting} for s in m["setting"]]
-        m = m[np.array(keep, dtype=bool)]
+        m = m[np.array([_matches(s, setting) for s in m["setting"]], dtype=bool)]
     return m if len(m) else None
+
+
+def sync_data(sweeps: Path, data: Path) -> list[str]:
+    """Copy each study sweep's members.csv and ensemble_curves.csv from ``sweeps`` (the run
+    directories) into ``data`` (the tables kept with the report); returns the names copied.
+    A sweep not under ``sweeps`` keeps its copy in ``data``, so the report's tables and the
+    figures drawn from them come back without rerunning it."""
+    names = {r[1] for rows in (*ROWS.values(), *COMPACTION_ROWS.values()) for r in rows}
+    names |= {f"{n}-compaction" for n in names}
+    copied = []
+    for name in sorted(names):
+        src = sweeps / name
+        if not (src / "members.csv").exists():
+            continue
+        (data / name).mkdir(parents=True, exist_ok=True)
+        for f in ("members.csv", "ensemble_curves.csv"):
+            if (src / f).exists():
+                (data / name / f).write_bytes((src / f).read_bytes())
+        copied.append(name)
+    return copied
 
 
 def _stat(v: np.ndarray) -> tuple[float, float, int]:
@@ -87,37 +153,43 @@ def _fmt(mean: float, se: float, digits: int = 3) -> str:
     return f"{mean:.{digits}f} +- {se:.{digits}f}" if math.isfinite(se) else f"{mean:.{digits}f}"
 
 
-def tables(sweeps: Path, measures: tuple[str, ...]) -> tuple[str, pd.DataFrame]:
+def tables(
+    data: Path, measures: tuple[str, ...], rows_by_shape: dict = ROWS, paired: dict = PAIRED_WITH
+) -> tuple[str, pd.DataFrame]:
+    """The markdown tables of ``measures`` per shape and row of ``rows_by_shape``, and one
+    record per row (``<measure>_mean``, ``_se``, ``n``); a row pairs with its shape's first
+    row, or with the row ``paired`` names (None: no change column)."""
     lines, records = [], []
-    for shape, rows in ROWS.items():
+    for shape, rows in rows_by_shape.items():
         base = None
         head = ["knob", "n", "CPU s/member", *measures]
         lines += [f"### {shape}", "", "| " + " | ".join(head) + " |",
                   "|" + "---|" * len(head)]  # fmt: skip
         seen: dict[str, pd.DataFrame] = {}
         for k, (label, name, setting) in enumerate(rows):
-            m = _members(sweeps, name, setting)
-            prep = sweeps / f"{name}-compaction"
+            m = _members(data, name, setting)
+            prep = data / f"{name}-compaction"
             if m is not None and all(c.endswith("_0") for c in measures) and prep.exists():
-                m = _members(sweeps, prep.name, None)  # sheared from another sweep's packings
+                m = _members(data, prep.name, None)  # sheared from another sweep's packings
             if m is None:
                 lines.append(f"| {label} | 0 (not run) |" + " |" * (len(head) - 2))
                 continue
             seen[label] = m
-            ref = seen.get(PAIRED_WITH[label]) if label in PAIRED_WITH else base
+            ref = seen.get(paired[label]) if label in paired else base
             cells, rec = [label, str(len(m)), f"{m['cpu_seconds'].mean():.0f}"], {}
             for c in measures:
                 mean, se, n = _stat(m[c]) if c in m else (math.nan, math.nan, 0)
                 rec[c] = (mean, se, n)
                 text = _fmt(mean, se)
                 if k > 0 and ref is not None and c in m and c in ref:
-                    paired = ref.set_index("seed")[c].reindex(m["seed"]).to_numpy(float)
-                    d = m[c].to_numpy(float) - paired
+                    ref_c = ref.set_index("seed")[c].reindex(m["seed"]).to_numpy(float)
+                    d = m[c].to_numpy(float) - ref_c
                     if np.isfinite(d).sum() >= 2:
                         dm, dse, _ = _stat(d)
                         text += f" (d {dm:+.3f} +- {dse:.3f})"
                 cells.append(text)
-            records.append({"shape": shape, "knob": label, "n": len(m), **{
+            records.append({"shape": shape, "knob": label, "n": len(m),
+                            "grains": _grains(label), **{
                 f"{c}_mean": rec[c][0] for c in measures}, **{
                 f"{c}_se": rec[c][1] for c in measures}})  # fmt: skip
             if k == 0:
@@ -127,7 +199,48 @@ def tables(sweeps: Path, measures: tuple[str, ...]) -> tuple[str, pd.DataFrame]:
     return "\n".join(lines), pd.DataFrame(records)
 
 
-def figures(sweeps: Path, df: pd.DataFrame, out: Path) -> list[Path]:
+def _grains(label: str) -> float:
+    """A row's grain count, where its label starts with it ("2000 grains..."), else NaN."""
+    first = label.split()[0]
+    return float(first) if first.isdigit() else math.nan
+
+
+def compaction_figure(df: pd.DataFrame, out: Path) -> Path:
+    """Internal q/p of the compacted state against the number of grains (log-log, mean +- one
+    standard error), with the 1/sqrt(N) line through each shape's 400-grain mean."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.2, 4.0))
+    for k, (shape, g) in enumerate(df.groupby("shape", sort=False)):
+        g = g[np.isfinite(g["grains"]) & ~g["knob"].str.contains("1/s")]
+        g = g.sort_values("grains")
+        color = f"C{k}"
+        ax.errorbar(g["grains"], g["q_over_p_0_mean"], yerr=g["q_over_p_0_se"], fmt="o-",
+                    color=color, capsize=3, label=f"{shape}, contacts")  # fmt: skip
+        ax.errorbar(g["grains"], g["q_over_p_walls_0_mean"], yerr=g["q_over_p_walls_0_se"],
+                    fmt="s:", color=color, capsize=3, alpha=0.6,
+                    label=f"{shape}, walls")  # fmt: skip
+        n0 = g["grains"].iloc[0]
+        n = np.array([n0, g["grains"].iloc[-1]])
+        ax.plot(n, g["q_over_p_0_mean"].iloc[0] * np.sqrt(n0 / n), "--", color=color, lw=0.8)
+    ax.axhline(0.03, color="0.5", lw=0.8)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("grains N")
+    ax.set_ylabel("q/p of the compacted state")
+    ax.set_title("compacted state; dashed: 1/sqrt(N) from 400 grains", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    p = out / "shape-study-compaction.png"
+    fig.savefig(p, dpi=130)
+    plt.close(fig)
+    return p
+
+
+def figures(data: Path, df: pd.DataFrame, out: Path) -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -156,13 +269,12 @@ def figures(sweeps: Path, df: pd.DataFrame, out: Path) -> list[Path]:
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.8), squeeze=False)
     for shape, rows in ROWS.items():
         for label, name, setting in rows:
-            path = sweeps / name / "ensemble_curves.csv"
+            path = data / name / "ensemble_curves.csv"
             if not path.exists():
                 continue
             ec = pd.read_csv(path)
             if setting is not None:
-                keep = [json.loads(s) == {**json.loads(s), **setting} for s in ec["setting"]]
-                ec = ec[np.array(keep, dtype=bool)]
+                ec = ec[np.array([_matches(s, setting) for s in ec["setting"]], dtype=bool)]
             if not len(ec):
                 continue
             for ax, c in zip(axes[0], ("q_over_p", "a", "an", "at")):
@@ -250,11 +362,20 @@ def polar_figure(sweeps: Path, out: Path) -> Path | None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--sweeps", type=Path, default=Path("runs/sweeps"))
+    ap.add_argument(
+        "--data",
+        type=Path,
+        default=Path("docs/data/shape-study"),
+        help="the sweeps' tables kept with the report, refreshed from --sweeps",
+    )
     ap.add_argument("--out", type=Path, default=Path("docs"))
     ap.add_argument("--extra", nargs="*", default=[], help="more residual columns to tabulate")
     args = ap.parse_args()
-    text_r, df = tables(args.sweeps, RESIDUAL + tuple(args.extra))
-    text_c, _ = tables(args.sweeps, COMPACTED)
+    copied = sync_data(args.sweeps, args.data)
+    print(f"{args.data}: refreshed {len(copied)} sweeps from {args.sweeps}: {' '.join(copied)}")
+    text_r, df = tables(args.data, RESIDUAL + tuple(args.extra))
+    text_c, _ = tables(args.data, COMPACTED)
+    text_s, dfs = tables(args.data, COMPACTED, COMPACTION_ROWS, COMPACTION_PAIRED)
     (args.out / "images").mkdir(parents=True, exist_ok=True)
     table = args.out / "shape-study-table.md"
     table.write_text(
@@ -262,10 +383,14 @@ def main() -> None:
         + text_r
         + "\n## Compacted state (last isotropic record)\n\n"
         + text_c
+        + "\n## Compacted state by size (last isotropic record)\n\n"
+        + text_s
     )
     print(text_r)
     print(text_c)
-    for p in [*figures(args.sweeps, df, args.out / "images"),
+    print(text_s)
+    for p in [*figures(args.data, df, args.out / "images"),
+              compaction_figure(dfs, args.out / "images"),
               polar_figure(args.sweeps, args.out / "images")]:  # fmt: skip
         if p is not None:
             print(f"wrote {p}")
