@@ -53,8 +53,6 @@ ROWS = {
         ("looser start at 2000 grains", "shape-knobs-2000-pentagons", None),
         ("parallel tolerance 1e-4 rad at 2000 grains", "shape-contact-2000-pentagons",
          {"solver.parallel_tolerance": 1.0e-4}),
-        ("alert 3.75e-3 m at 2000 grains", "shape-contact-2000-pentagons",
-         {"solver.alert": 3.75e-3}),
         ("4000 grains", "shape-size-4000-pentagons", None),
     ],
     "S2 disks": [
@@ -68,8 +66,7 @@ ROWS = {
 AT_2000 = "2000 grains"
 PAIRED_WITH = {"1000 grains": None, "2000 grains": None, "4000 grains": None,
                "looser start at 2000 grains": AT_2000,
-               "parallel tolerance 1e-4 rad at 2000 grains": AT_2000,
-               "alert 3.75e-3 m at 2000 grains": AT_2000}  # fmt: skip
+               "parallel tolerance 1e-4 rad at 2000 grains": AT_2000}  # fmt: skip
 RATE = "stages.compaction.strain_rate"
 # the compacted state by size (the compaction-only sweeps, and the sheared sweeps' compaction);
 # the rows after a shape's 400-grain row pair with it where they share its packings
@@ -78,8 +75,6 @@ COMPACTION_ROWS = {
         ("400 grains", "shape-compaction-pentagons", {"sample.count": 400, RATE: None}),
         ("400 grains, homothetic phase at 0.2 1/s", "shape-compaction-pentagons",
          {RATE: 0.2}),
-        ("400 grains, homothetic phase at 0.0676 1/s", "shape-compaction-pentagons",
-         {RATE: 0.0676}),
         ("1000 grains", "shape-compaction-pentagons", {"sample.count": 1000}),
         ("2000 grains", "shape-size-pentagons", {"sample.count": 2000}),
         ("4000 grains", "shape-size-4000-pentagons", None),
