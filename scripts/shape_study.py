@@ -78,6 +78,7 @@ COMPACTION_ROWS = {
         ("1000 grains", "shape-compaction-pentagons", {"sample.count": 1000}),
         ("2000 grains", "shape-size-pentagons", {"sample.count": 2000}),
         ("4000 grains", "shape-size-4000-pentagons", None),
+        ("4000 grains, top wall from 1 m/s (0.214 1/s)", "shape-compaction-4000-pentagons", None),
         ("14400 grains (configs/pentagons.yaml)", "shape-compaction-full-pentagons", None),
     ],
     "S2 disks": [
@@ -91,6 +92,7 @@ COMPACTION_ROWS = {
     ],
 }  # fmt: skip
 COMPACTION_PAIRED = {"1000 grains": None, "2000 grains": None, "4000 grains": None,
+                     "4000 grains, top wall from 1 m/s (0.214 1/s)": "4000 grains",
                      "14400 grains (configs/pentagons.yaml)": None,
                      "10000 grains (configs/disks.yaml)": None}  # fmt: skip
 RESIDUAL = ("q_over_p", "q_over_p_walls", "a", "an", "at", "al", "z", "phi", "share_edge_edge")
@@ -202,7 +204,8 @@ def _grains(label: str) -> float:
 
 def compaction_figure(df: pd.DataFrame, out: Path) -> Path:
     """Internal q/p of the compacted state against the number of grains (log-log, mean +- one
-    standard error), with the 1/sqrt(N) line through each shape's 400-grain mean."""
+    standard error), with the 1/sqrt(N) line through each shape's 400-grain mean; the rows at
+    another compaction rate are left out but the configs' 1 m/s rule (a star)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -210,6 +213,10 @@ def compaction_figure(df: pd.DataFrame, out: Path) -> Path:
 
     fig, ax = plt.subplots(figsize=(5.2, 4.0))
     for k, (shape, g) in enumerate(df.groupby("shape", sort=False)):
+        fast = g[g["knob"].str.contains("m/s")]  # the configs' 1 m/s rule where it differs
+        ax.errorbar(fast["grains"], fast["q_over_p_0_mean"], yerr=fast["q_over_p_0_se"],
+                    fmt="*", ms=10, color=f"C{k}", capsize=3,
+                    label=f"{shape}, top wall from 1 m/s")  # fmt: skip
         g = g[np.isfinite(g["grains"]) & ~g["knob"].str.contains("1/s")]
         g = g.sort_values("grains")
         color = f"C{k}"
