@@ -68,8 +68,9 @@ reproduce-pentagons reproduce-disks: reproduce-%: $(STAMP)
 	else $(BIN)/cdsim run configs/$*.yaml > runs/$*.log 2>&1; fi \
 	|| { tail -n 5 runs/$*.log; exit 1; }
 
-## make shape-study: the shape study's ensembles of the small variants (docs/shape-study.md), as
-## sweeps on a LocalCluster (one worker per core); resumable: run it again to continue
+## make shape-study: the shape study's ensembles (docs/shape-study.md; 400 to 4000 grains, and the
+## configs' compaction at full size), as sweeps on a LocalCluster (one worker per core);
+## resumable: run it again to continue
 SHAPE_SWEEPS := shape-seeds-pentagons shape-seeds-disks shape-prep-mu0-pentagons-compaction \
 	shape-prep-mu0-pentagons shape-prep-mu0-disks-compaction shape-prep-mu0-disks \
 	shape-knobs-pentagons shape-knobs2-pentagons shape-size-pentagons shape-size-disks \
