@@ -105,13 +105,18 @@ def _matches(setting: str, want: dict) -> bool:
     return all(k not in got if v is None else got.get(k) == v for k, v in want.items())
 
 
+def _select(df: pd.DataFrame, setting: dict | None) -> pd.DataFrame:
+    """The rows of a members or ensemble-curves table whose setting matches (None: all)."""
+    if setting is None:
+        return df
+    return df[np.array([_matches(s, setting) for s in df["setting"]], dtype=bool)]
+
+
 def _members(data: Path, name: str, setting: dict | None) -> pd.DataFrame | None:
     path = data / name / "members.csv"
     if not path.exists():
         return None
-    m = pd.read_csv(path)
-    if setting is not None:
-        m = m[np.array([_matches(s, setting) for s in m["setting"]], dtype=bool)]
+    m = _select(pd.read_csv(path), setting)
     return m if len(m) else None
 
 
@@ -213,13 +218,13 @@ def compaction_figure(df: pd.DataFrame, out: Path) -> Path:
 
     fig, ax = plt.subplots(figsize=(5.2, 4.0))
     for k, (shape, g) in enumerate(df.groupby("shape", sort=False)):
+        color = f"C{k}"
         fast = g[g["knob"].str.contains("m/s")]  # the configs' 1 m/s rule where it differs
         ax.errorbar(fast["grains"], fast["q_over_p_0_mean"], yerr=fast["q_over_p_0_se"],
-                    fmt="*", ms=10, color=f"C{k}", capsize=3,
+                    fmt="*", ms=10, color=color, capsize=3,
                     label=f"{shape}, top wall from 1 m/s")  # fmt: skip
         g = g[np.isfinite(g["grains"]) & ~g["knob"].str.contains("1/s")]
         g = g.sort_values("grains")
-        color = f"C{k}"
         ax.errorbar(g["grains"], g["q_over_p_0_mean"], yerr=g["q_over_p_0_se"], fmt="o-",
                     color=color, capsize=3, label=f"{shape}, contacts")  # fmt: skip
         ax.errorbar(g["grains"], g["q_over_p_walls_0_mean"], yerr=g["q_over_p_walls_0_se"],
@@ -274,9 +279,7 @@ def figures(data: Path, df: pd.DataFrame, out: Path) -> list[Path]:
             path = data / name / "ensemble_curves.csv"
             if not path.exists():
                 continue
-            ec = pd.read_csv(path)
-            if setting is not None:
-                ec = ec[np.array([_matches(s, setting) for s in ec["setting"]], dtype=bool)]
+            ec = _select(pd.read_csv(path), setting)
             if not len(ec):
                 continue
             for ax, c in zip(axes[0], ("q_over_p", "a", "an", "at")):
