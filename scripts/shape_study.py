@@ -53,6 +53,8 @@ ROWS = {
         ("looser start at 2000 grains", "shape-knobs-2000-pentagons", None),
         ("parallel tolerance 1e-4 rad at 2000 grains", "shape-contact-2000-pentagons",
          {"solver.parallel_tolerance": 1.0e-4}),
+        ("alert 3.75e-3 m at 2000 grains", "shape-contact-2000-pentagons",
+         {"solver.alert": 3.75e-3}),
         ("4000 grains", "shape-size-4000-pentagons", None),
     ],
     "S2 disks": [
@@ -66,10 +68,15 @@ ROWS = {
 AT_2000 = "2000 grains"
 PAIRED_WITH = {"1000 grains": None, "2000 grains": None, "4000 grains": None,
                "looser start at 2000 grains": AT_2000,
-               "parallel tolerance 1e-4 rad at 2000 grains": AT_2000}  # fmt: skip
+               "parallel tolerance 1e-4 rad at 2000 grains": AT_2000,
+               "alert 3.75e-3 m at 2000 grains": AT_2000}  # fmt: skip
 RATE = "stages.compaction.strain_rate"
 # the compacted state by size (the compaction-only sweeps, and the sheared sweeps' compaction);
 # the rows after a shape's 400-grain row pair with it where they share its packings
+# the configs' rule, the top wall from 1 m/s: strain_rate = 1 m/s over the generated box's height
+R1000 = "1000 grains, top wall from 1 m/s (0.426 1/s)"
+R2000 = "2000 grains, top wall from 1 m/s (0.311 1/s)"
+R4000 = "4000 grains, top wall from 1 m/s (0.220 1/s)"
 COMPACTION_ROWS = {
     "S1 pentagons": [
         ("400 grains", "shape-compaction-pentagons", {"sample.count": 400, RATE: None}),
@@ -78,6 +85,8 @@ COMPACTION_ROWS = {
         ("1000 grains", "shape-compaction-pentagons", {"sample.count": 1000}),
         ("2000 grains", "shape-size-pentagons", {"sample.count": 2000}),
         ("4000 grains", "shape-size-4000-pentagons", None),
+        (R1000, "shape-compaction-rule-pentagons", {"sample.count": 1000}),
+        (R2000, "shape-compaction-rule-pentagons", {"sample.count": 2000}),
         ("4000 grains, top wall from 1 m/s (0.214 1/s)", "shape-compaction-4000-pentagons", None),
         ("14400 grains (configs/pentagons.yaml)", "shape-compaction-full-pentagons", None),
     ],
@@ -88,10 +97,14 @@ COMPACTION_ROWS = {
         ("1000 grains", "shape-compaction-disks", {"sample.count": 1000}),
         ("2000 grains", "shape-size-disks", {"sample.count": 2000}),
         ("4000 grains", "shape-size-4000-disks", None),
+        (R1000, "shape-compaction-rule-disks", {"sample.count": 1000}),
+        (R2000, "shape-compaction-rule-disks", {"sample.count": 2000}),
+        (R4000, "shape-compaction-rule-disks", {"sample.count": 4000}),
         ("10000 grains (configs/disks.yaml)", "shape-compaction-full-disks", None),
     ],
 }  # fmt: skip
 COMPACTION_PAIRED = {"1000 grains": None, "2000 grains": None, "4000 grains": None,
+                     R1000: "1000 grains", R2000: "2000 grains", R4000: "4000 grains",
                      "4000 grains, top wall from 1 m/s (0.214 1/s)": "4000 grains",
                      "14400 grains (configs/pentagons.yaml)": None,
                      "10000 grains (configs/disks.yaml)": None}  # fmt: skip
@@ -209,37 +222,44 @@ def _grains(label: str) -> float:
 
 def compaction_figure(df: pd.DataFrame, out: Path) -> Path:
     """Internal q/p of the compacted state against the number of grains (log-log, mean +- one
-    standard error), with the 1/sqrt(N) line through each shape's 400-grain mean; the rows at
-    another compaction rate are left out but the configs' 1 m/s rule (a star)."""
+    standard error) in two series per shape: the configs' rule (the top wall from 1 m/s: the
+    400-grain row, the rows saying "m/s" and the configs' full size) and the 400-grain rate
+    kept at every size (its walls start faster the larger the box); the walls' q/p of the
+    first series, and the 1/sqrt(N) line through each shape's 400-grain mean. The 400-grain
+    rows at another rate are left out."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(5.2, 4.0))
+    fig, ax = plt.subplots(figsize=(5.6, 4.2))
     for k, (shape, g) in enumerate(df.groupby("shape", sort=False)):
         color = f"C{k}"
-        fast = g[g["knob"].str.contains("m/s")]  # the configs' 1 m/s rule where it differs
-        ax.errorbar(fast["grains"], fast["q_over_p_0_mean"], yerr=fast["q_over_p_0_se"],
-                    fmt="*", ms=10, color=color, capsize=3,
-                    label=f"{shape}, top wall from 1 m/s")  # fmt: skip
-        g = g[np.isfinite(g["grains"]) & ~g["knob"].str.contains("1/s")]
-        g = g.sort_values("grains")
-        ax.errorbar(g["grains"], g["q_over_p_0_mean"], yerr=g["q_over_p_0_se"], fmt="o-",
-                    color=color, capsize=3, label=f"{shape}, contacts")  # fmt: skip
-        ax.errorbar(g["grains"], g["q_over_p_walls_0_mean"], yerr=g["q_over_p_walls_0_se"],
-                    fmt="s:", color=color, capsize=3, alpha=0.6,
+        g = g[np.isfinite(g["grains"])]
+        knob = g["knob"].str
+        first = g["grains"] == g["grains"].min()
+        rule = g[(first & ~knob.contains("1/s")) | knob.contains("m/s") | knob.contains("configs/")]
+        kept = g[~knob.contains("1/s") & ~knob.contains("configs/")]
+        for part, fmt, label in ((rule, "*-", "top wall from 1 m/s (the configs' rule)"),
+                                 (kept, "o:", "400-grain rate at every size")):  # fmt: skip
+            part = part.sort_values("grains")
+            ax.errorbar(part["grains"], part["q_over_p_0_mean"], yerr=part["q_over_p_0_se"],
+                        fmt=fmt, ms=8 if fmt[0] == "*" else 5, color=color, capsize=3,
+                        alpha=1.0 if fmt[0] == "*" else 0.6, label=f"{shape}, {label}")  # fmt: skip
+        rule = rule.sort_values("grains")
+        ax.errorbar(rule["grains"], rule["q_over_p_walls_0_mean"], yerr=rule["q_over_p_walls_0_se"],
+                    fmt="s-", ms=3, lw=0.6, color=color, capsize=2, alpha=0.5,
                     label=f"{shape}, walls")  # fmt: skip
-        n0 = g["grains"].iloc[0]
-        n = np.array([n0, g["grains"].iloc[-1]])
-        ax.plot(n, g["q_over_p_0_mean"].iloc[0] * np.sqrt(n0 / n), "--", color=color, lw=0.8)
+        n0 = rule["grains"].iloc[0]
+        n = np.array([n0, g["grains"].max()])
+        ax.plot(n, rule["q_over_p_0_mean"].iloc[0] * np.sqrt(n0 / n), "--", color=color, lw=0.8)
     ax.axhline(0.03, color="0.5", lw=0.8)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("grains N")
     ax.set_ylabel("q/p of the compacted state")
-    ax.set_title("compacted state; dashed: 1/sqrt(N) from 400 grains", fontsize=9)
-    ax.legend(fontsize=7)
+    ax.set_title("compacted state (contacts; walls: squares); dashed: 1/sqrt(N)", fontsize=9)
+    ax.legend(fontsize=6)
     fig.tight_layout()
     p = out / "shape-study-compaction.png"
     fig.savefig(p, dpi=130)
