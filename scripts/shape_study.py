@@ -53,8 +53,7 @@ ROWS = {
         ("looser start at 2000 grains", "shape-knobs-2000-pentagons", None),
         ("parallel tolerance 1e-4 rad at 2000 grains", "shape-contact-2000-pentagons",
          {"solver.parallel_tolerance": 1.0e-4}),
-        ("alert 3.75e-3 m at 2000 grains", "shape-contact-2000-pentagons",
-         {"solver.alert": 3.75e-3}),
+        ("alert 3.75e-3 m at 2000 grains", "shape-alert-2000-pentagons", None),
         ("4000 grains", "shape-size-4000-pentagons", None),
     ],
     "S2 disks": [
