@@ -172,7 +172,9 @@ def tables(
 ) -> tuple[str, pd.DataFrame]:
     """The markdown tables of ``measures`` per shape and row of ``rows_by_shape``, and one
     record per row (``<measure>_mean``, ``_se``, ``n``); a row pairs with its shape's first
-    row, or with the row ``paired`` names (None: no change column)."""
+    row, or with the row ``paired`` names (None: no change column). Column n counts the
+    members, and how many stopped a stage at its max_duration ("3 (1 at cap)", members.csv's
+    ``at_cap``; tables written before that column say nothing)."""
     lines, records = [], []
     for shape, rows in rows_by_shape.items():
         base = None
@@ -190,7 +192,9 @@ def tables(
                 continue
             seen[label] = m
             ref = seen.get(paired[label]) if label in paired else base
-            cells, rec = [label, str(len(m)), f"{m['cpu_seconds'].mean():.0f}"], {}
+            capped = int((m["at_cap"].fillna("") != "").sum()) if "at_cap" in m else 0
+            n_text = f"{len(m)} ({capped} at cap)" if capped else str(len(m))
+            cells, rec = [label, n_text, f"{m['cpu_seconds'].mean():.0f}"], {}
             for c in measures:
                 mean, se, n = _stat(m[c]) if c in m else (math.nan, math.nan, 0)
                 rec[c] = (mean, se, n)

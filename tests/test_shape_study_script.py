@@ -76,3 +76,18 @@ def test_sync_keeps_the_copy_of_a_sweep_not_rerun(study, tmp_path, monkeypatch):
     assert study.sync_data(sweeps, data) == ["sa"]
     assert pd.read_csv(data / "sa" / "members.csv")["q_over_p_0"].tolist() == [0.5]
     assert pd.read_csv(data / "sb" / "members.csv")["q_over_p_0"].tolist() == [0.25]
+
+
+def test_the_n_column_counts_the_members_at_their_cap(study, tmp_path):
+    _write_members(tmp_path / "c", [{}] * 3, [1, 2, 3], [0.01, 0.02, 0.03])
+    m = pd.read_csv(tmp_path / "c" / "members.csv")
+    m["at_cap"] = ["", "compaction", "compaction;shear"]
+    m.to_csv(tmp_path / "c" / "members.csv", index=False)
+    _write_members(tmp_path / "d", [{}] * 2, [1, 2], [0.01, 0.02])  # no at_cap column
+    rows = {"S": [("capped", "c", None), ("older", "d", None)]}
+    text, _ = study.tables(tmp_path, ("q_over_p_0",), rows, {"older": None})
+    lines = text.splitlines()
+    assert next(ln for ln in lines if ln.startswith("| capped ")).startswith(
+        "| capped | 3 (2 at cap) |"
+    )
+    assert next(ln for ln in lines if ln.startswith("| older ")).startswith("| older | 2 |")

@@ -192,6 +192,28 @@ def test_the_ensemble_statistics_are_those_of_the_members_run_files(ref):
         assert e["q_over_p_sem"] == pytest.approx(sd / np.sqrt(len(vals)), rel=1e-9)
 
 
+def test_the_members_stages_at_their_cap_are_those_their_steps_tables_end_at_max_duration(ref):
+    """members.csv's at_cap against each stage's last end_reason, read from the run file;
+    ensemble.csv's n_at_cap counts them (the tiny compaction stops at its 0.15 s, the shear
+    meets its eq: one stage of two listed)."""
+    members = pd.read_csv(ref / "members.csv", keep_default_na=False).set_index("member")
+    man = pd.read_csv(ref / "manifest.csv")
+    listed = 0
+    for _, row in man.iterrows():
+        with read_run(ref / row["run_file"]) as run:
+            st = run.steps
+        stages = list(dict.fromkeys(st["stage"].astype(str)))
+        want = [s for s in stages
+                if str(st["end_reason"][st["stage"].astype(str) == s].iloc[-1])
+                == "max_duration reached"]  # fmt: skip
+        assert len(stages) == 2
+        assert members.loc[row["member"], "at_cap"] == ";".join(want)
+        listed += bool(want)
+    assert listed > 0
+    ens = pd.read_csv(ref / "ensemble.csv")
+    assert ens["n_at_cap"].sum() == listed and (ens["n_at_cap"] <= ens["n"]).all()
+
+
 def test_a_killed_sweep_resumes_to_the_same_bits(ref, tmp_path):
     """SIGKILL the sweep process mid-way; the same command again completes it: the
     complete members are skipped, the others resumed, every file as uninterrupted."""

@@ -10,11 +10,13 @@ compacted state is the last isotropic record. Reads the run files through
 Files written into the sweep directory:
 
 - ``members.csv``: one row per complete member: member, setting, seed, cpu_seconds,
-  the residual-state means (``<measure>``), the number of records averaged
+  ``at_cap`` (the stages that stopped at their ``max_duration``, short of their own
+  end criterion, ``;``-separated; empty when none: :func:`stages_at_cap`), the
+  residual-state means (``<measure>``), the number of records averaged
   (``n_records``), the compacted state (``<measure>_0``);
 - ``ensemble.csv``: one row per setting: the swept keys' values, ``n`` members,
-  mean CPU seconds, and ``<measure>_mean``, ``<measure>_sd``, ``<measure>_sem``
-  for the residual measures and the compacted ones;
+  ``n_at_cap`` of them with a stage at its cap, mean CPU seconds, and ``<measure>_mean``,
+  ``<measure>_sd``, ``<measure>_sem`` for the residual measures and the compacted ones;
 - ``ensemble_curves.csv``: per setting and eq on a common grid (step ``eq_step``,
   up to the smallest final eq of the setting's members; each member's biaxial
   curve interpolated linearly in eq, over the records where eq reaches a new
@@ -71,6 +73,17 @@ def _member_curves(run_file: Path, cache: Path) -> pd.DataFrame:
         cv = curves(run)
     atomic_write(cache, lambda tmp: cv.to_csv(tmp, index=False))
     return cv
+
+
+def stages_at_cap(run_file: Path) -> list[str]:
+    """The stages of a member that stopped at their ``max_duration`` (the run's
+    ``max_duration`` warnings, :mod:`cdsim.io.summary`: the steps column ``end_reason`` of
+    the stage's last record), in run order: a compaction not in equilibrium, a shear
+    short of its strain."""
+    from cdsim.io import read_run
+
+    with read_run(run_file) as run:
+        return [w.stage for w in run.warnings if w.kind == "max_duration"]
 
 
 def member_measures(cv: pd.DataFrame, eq_from: float = RESIDUAL_EQ_FROM) -> dict[str, float]:
@@ -142,18 +155,27 @@ def analyze_sweep(
         row = {"member": r["member"], "setting": r["setting"], "seed": int(r["seed"]),
                "cpu_seconds": float(r["cpu_seconds"] or "nan")}  # fmt: skip
         row.update({key: setting.get(key) for key in keys})
+        row["at_cap"] = ";".join(stages_at_cap(run_file))
         row.update(member_measures(cv, eq_from))
         per_member.append(row)
         say(f"[{k}/{len(complete)}] analysed {r['member']}")
     members = pd.DataFrame(per_member)
-    fixed = {"member", "setting", "seed", "cpu_seconds", "n_records", *keys}
+    capped = members[members["at_cap"] != ""]
+    if len(capped):
+        say(
+            f"{out}: WARNING: {len(capped)} of {len(members)} members stopped a stage at its "
+            "max_duration, short of its end criterion: "
+            + ", ".join(f"{m} ({s})" for m, s in zip(capped["member"], capped["at_cap"]))
+        )
+    fixed = {"member", "setting", "seed", "cpu_seconds", "n_records", "at_cap", *keys}
     measure_cols = [c for c in members.columns if c not in fixed]
 
     ens_rows, curve_parts = [], []
     for setting, grp in members.groupby("setting", sort=False):
         values = json.loads(setting)
         row = {key: values.get(key) for key in keys}
-        row.update(setting=setting, n=len(grp), cpu_seconds_mean=grp["cpu_seconds"].mean())
+        row.update(setting=setting, n=len(grp), n_at_cap=int((grp["at_cap"] != "").sum()),
+                   cpu_seconds_mean=grp["cpu_seconds"].mean())  # fmt: skip
         for c in measure_cols:
             row[f"{c}_mean"], row[f"{c}_sd"], row[f"{c}_sem"] = stats(grp[c].to_numpy())
         ens_rows.append(row)
