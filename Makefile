@@ -74,8 +74,8 @@ reproduce-pentagons reproduce-disks: reproduce-%: $(STAMP)
 SHAPE_SWEEPS := shape-seeds-pentagons shape-seeds-disks shape-prep-mu0-pentagons-compaction \
 	shape-prep-mu0-pentagons shape-prep-mu0-disks-compaction shape-prep-mu0-disks \
 	shape-knobs-pentagons shape-knobs2-pentagons shape-size-pentagons shape-size-disks \
-	shape-knobs-2000-pentagons shape-contact-2000-pentagons shape-alert-2000-pentagons shape-size-4000-pentagons \
-	shape-size-4000-disks shape-compaction-pentagons shape-compaction-disks \
+	shape-knobs-2000-pentagons shape-contact-2000-pentagons shape-alert-2000-pentagons \
+	shape-size-4000-pentagons shape-size-4000-disks shape-compaction-pentagons shape-compaction-disks \
 	shape-compaction-full-disks shape-compaction-full-pentagons shape-compaction-4000-pentagons \
 	shape-compaction-rule-pentagons shape-compaction-rule-disks
 shape-study: $(STAMP)

@@ -16,7 +16,9 @@ packings (another size) have none.
     python scripts/shape_study.py --sweeps runs/sweeps --out docs
 
 Writes docs/shape-study-table.md (the tables, the compacted state by size among them) and
-docs/images/shape-study-*.png.
+docs/images/shape-study-*.png. A row whose sweep has no member table in either place keeps
+its row of the table as last written (keep_earlier_rows), so the tables of sweeps whose
+members were not kept survive a rewrite.
 """
 
 from __future__ import annotations
@@ -188,7 +190,7 @@ def tables(
             if m is not None and all(c.endswith("_0") for c in measures) and prep.exists():
                 m = _members(data, prep.name, None)  # sheared from another sweep's packings
             if m is None:
-                lines.append(f"| {label} | 0 (not run) |" + " |" * (len(head) - 2))
+                lines.append(f"| {label} | {NOT_RUN} |" + " |" * (len(head) - 2))
                 continue
             seen[label] = m
             ref = seen.get(paired[label]) if label in paired else base
@@ -217,6 +219,36 @@ def tables(
     return "\n".join(lines), pd.DataFrame(records)
 
 
+NOT_RUN = "0 (not run)"
+
+
+def _keyed_lines(text: str):
+    """(key, line) per line of a table file; key = (section, subsection, row label) for a
+    table row, None otherwise."""
+    section = subsection = None
+    for line in text.splitlines(keepends=True):
+        if line.startswith("## "):
+            section, subsection = line.strip(), None
+        elif line.startswith("### "):
+            subsection = line.strip()
+        yield ((section, subsection, line.split(" | ")[0]) if line.startswith("| ") else None,
+               line)  # fmt: skip
+
+
+def keep_earlier_rows(earlier: str, text: str) -> tuple[str, int]:
+    """``text`` with each row that has no members (a sweep neither under --sweeps nor in
+    --data) replaced by the row of the same label and section of ``earlier`` (the table as
+    last written, from those members), where it has one; returns the text and how many
+    rows it kept."""
+    old = {k: ln for k, ln in _keyed_lines(earlier) if k and NOT_RUN not in ln}
+    lines, kept = [], 0
+    for k, line in _keyed_lines(text):
+        if k and NOT_RUN in line and k in old:
+            line, kept = old[k], kept + 1
+        lines.append(line)
+    return "".join(lines), kept
+
+
 def _grains(label: str) -> float:
     """A row's grain count, where its label starts with it ("2000 grains..."), else NaN."""
     first = label.split()[0]
@@ -242,14 +274,13 @@ def compaction_figure(df: pd.DataFrame, out: Path) -> Path:
         knob = g["knob"].str
         first = g["grains"] == g["grains"].min()
         rule = g[(first & ~knob.contains("1/s")) | knob.contains("m/s") | knob.contains("configs/")]
-        kept = g[~knob.contains("1/s") & ~knob.contains("configs/")]
+        rule = rule.sort_values("grains")
+        kept = g[~knob.contains("1/s") & ~knob.contains("configs/")].sort_values("grains")
         for part, fmt, label in ((rule, "*-", "top wall from 1 m/s (the configs' rule)"),
                                  (kept, "o:", "400-grain rate at every size")):  # fmt: skip
-            part = part.sort_values("grains")
             ax.errorbar(part["grains"], part["q_over_p_0_mean"], yerr=part["q_over_p_0_se"],
                         fmt=fmt, ms=8 if fmt[0] == "*" else 5, color=color, capsize=3,
                         alpha=1.0 if fmt[0] == "*" else 0.6, label=f"{shape}, {label}")  # fmt: skip
-        rule = rule.sort_values("grains")
         ax.errorbar(rule["grains"], rule["q_over_p_walls_0_mean"], yerr=rule["q_over_p_walls_0_se"],
                     fmt="s-", ms=3, lw=0.6, color=color, capsize=2, alpha=0.5,
                     label=f"{shape}, walls")  # fmt: skip
@@ -406,7 +437,7 @@ def main() -> None:
     text_s, dfs = tables(args.data, COMPACTED, COMPACTION_ROWS, COMPACTION_PAIRED)
     (args.out / "images").mkdir(parents=True, exist_ok=True)
     table = args.out / "shape-study-table.md"
-    table.write_text(
+    text = (
         "# Shape study: the tables (scripts/shape_study.py)\n\n## Residual state (eq >= 0.25)\n\n"
         + text_r
         + "\n## Compacted state (last isotropic record)\n\n"
@@ -414,6 +445,10 @@ def main() -> None:
         + "\n## Compacted state by size (last isotropic record)\n\n"
         + text_s
     )
+    if table.exists():
+        text, kept = keep_earlier_rows(table.read_text(), text)
+        print(f"{table}: kept {kept} rows whose member tables are in neither --sweeps nor --data")
+    table.write_text(text)
     print(text_r)
     print(text_c)
     print(text_s)

@@ -91,3 +91,20 @@ def test_the_n_column_counts_the_members_at_their_cap(study, tmp_path):
         "| capped | 3 (2 at cap) |"
     )
     assert next(ln for ln in lines if ln.startswith("| older ")).startswith("| older | 2 |")
+
+
+def test_a_row_without_members_keeps_its_row_of_the_table_as_last_written(study):
+    earlier = (
+        "## A\n\n### S\n\n| knob | n |\n|---|---|\n| kept | 3 | 0.1 |\n| gone | 3 | 0.2 |\n"
+        "\n## B\n\n### S\n\n| knob | n |\n|---|---|\n| kept | 2 | 0.9 |\n"
+    )
+    text = (
+        "## A\n\n### S\n\n| knob | n |\n|---|---|\n| kept | 0 (not run) | |\n| gone | 4 | 0.3 |\n"
+        "| new | 0 (not run) | |\n\n## B\n\n### S\n\n| knob | n |\n|---|---|\n"
+        "| kept | 0 (not run) | |\n"
+    )
+    out, kept = study.keep_earlier_rows(earlier, text)
+    assert kept == 2
+    lines = out.splitlines()
+    assert lines[6:9] == ["| kept | 3 | 0.1 |", "| gone | 4 | 0.3 |", "| new | 0 (not run) | |"]
+    assert lines[-1] == "| kept | 2 | 0.9 |"  # the row of its own section, not of A's
