@@ -137,19 +137,24 @@ class StepChecks:
     (steps since the previous record, this one included), ``unconverged_steps`` (of
     them, those whose NLGS stopped at max_iterations), ``max_penetration`` (m, the
     largest -gap of their contact points, the contact table's gap, 0 if none) and
-    ``end_reason`` (why the stage ended at this record, else ""); :meth:`reset` after
-    the record is written. Counting from record to record keeps a resumed run's
-    columns equal to an uninterrupted one's.
+    ``end_reason`` (why the stage ended at this record, else ""); with ``natural``
+    also ``natural_residual`` (the natural-map residual of the record's own step,
+    :mod:`cdsim.engine.solver.residual`) and ``max_natural_residual`` (the largest
+    of those steps'); :meth:`reset` after the record is written. Counting from
+    record to record keeps a resumed run's columns equal to an uninterrupted one's.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, natural: bool = True) -> None:
+        self.natural = natural  # False: a file written before the natural-map columns
         self.seen = -1  # the step last seen (still seen after a reset)
+        self.last_natural = 0.0
         self.reset()
 
     def reset(self) -> None:
         self.steps = 0
         self.unconverged = 0
         self.penetration = 0.0
+        self.max_natural = 0.0
 
     def see(self, data: Data) -> None:
         if data.step == self.seen:
@@ -157,15 +162,21 @@ class StepChecks:
         self.seen = data.step
         self.steps += 1
         self.unconverged += not data.converged
+        self.last_natural = data.natural_residual
+        self.max_natural = max(self.max_natural, data.natural_residual)
         nc = data.contacts.count
         if nc:
             self.penetration = max(self.penetration, -float(data.contacts.gap[:nc].min()))
 
     def row(self, p: Progress) -> dict:
-        return {
+        out = {
             "interval_steps": self.steps, "unconverged_steps": self.unconverged,
             "max_penetration": self.penetration, "end_reason": p.reason if p.last else "",
         }  # fmt: skip
+        if self.natural:
+            out["natural_residual"] = self.last_natural
+            out["max_natural_residual"] = self.max_natural
+        return out
 
 
 # --- the run ---------------------------------------------------------------------------
@@ -565,6 +576,7 @@ def _run_config(
     rep = _Reporter(quiet)
     stage_state = StageState()
     with_checks = True  # StepChecks' columns (not in a file written before they existed)
+    with_natural = True  # its natural-map columns (idem)
     resume_hint = f"cdsim run {config.source or 'CONFIG.yaml'} -o {out} --resume"
     if intr.flag:
         raise stopped_before(
@@ -582,6 +594,7 @@ def _run_config(
             n = len(run)
             st = run.state(n - 1) if same and n else None
             with_checks = n == 0 or "interval_steps" in run.steps.columns
+            with_natural = n == 0 or "natural_residual" in run.steps.columns
         if st is not None:
             stage_state = restore_state(data, st)
         if same and stage_state.done and stage_state.index == len(config.stages) - 1:
@@ -617,7 +630,7 @@ def _run_config(
         writer = RunWriter.create(out, config_text=config.text, config_hash=chash, meta=meta,
                                   static=static, force=force)  # fmt: skip
     outp = config.output
-    checks = StepChecks()
+    checks = StepChecks(natural=with_natural)
     failed: list[BaseException] = []
     with intr:  # the writer is closed before the handlers go
         try:

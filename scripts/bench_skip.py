@@ -72,6 +72,9 @@ def sweep_cost(model, data, sweeps: int, kernel: str, mu_grain: float):
     mu = np.where(w.j < 0, model.friction_grain_wall, mu_grain)
     inv = (model.body_inv_mass, model.body_inv_inertia)
     walls = (model.wall_nx, model.wall_ny, model.wall_inv_mass)
+    pts = (*w.pts[:12], mu)
+    coupled = kernel != "disks"
+    fac = solver.factors(nc, coupled, pts)
 
     def run():
         v = (d.body_vx.copy(), d.body_vy.copy(), d.body_omega.copy())
@@ -81,9 +84,8 @@ def sweep_cost(model, data, sweeps: int, kernel: str, mu_grain: float):
         # the one-part sweep: the disk copy (coupled=False, no W_nt, no normal arms) or
         # the polygon copy with the exact 2x2 solve (coupled=True) on the same points
         solver.nlgs_one_part(
-            nc, w.bounds[1], w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt,
-            w.wnt, w.bias, mu, rn, rt, *v, *inv, *wv, *walls, 0.0, sweeps, 0,
-            kernel != "disks", mu_grain > 0.0, model.wall_friction, 1.0,
+            w.bounds, pts, fac, rn, rt, (*v, *inv), (*wv, *walls),
+            (0.0, sweeps, 0, coupled, mu_grain > 0.0, model.wall_friction, 1.0),
         )  # fmt: skip
 
     run()

@@ -689,6 +689,8 @@ def kernels(model, d, sweeps: int):
     two = b[4] > b[2]
     geo = (w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt, w.bias, w.mu)
     flags = (model.has_polygons, model.grain_friction, model.wall_friction, 1.0)
+    opts = (0.0, sweeps, 0, *flags)  # the packed kernels' scalars
+    fac = solver.factors(nc, model.has_polygons, w.pts)
 
     def run(kernel):
         def go():
@@ -700,9 +702,7 @@ def kernels(model, d, sweeps: int):
 
     if two:
         base = run(lambda rn, rt, v, wl: nlgs(b, *geo, rn, rt, *v, *wl, 0.0, sweeps, 0, *flags))
-        new = run(
-            lambda rn, rt, v, wl: solver.nlgs(b, *geo, rn, rt, *v, *wl, 0.0, sweeps, 0, *flags)
-        )
+        new = run(lambda rn, rt, v, wl: solver.nlgs(b, w.pts, fac, rn, rt, tuple(v), wl, opts))
         return {"baseline": base, "new": new}, "nlgs (two parts, one thread)"
     one = (nc, b[1])
     if model.has_polygons:
@@ -717,11 +717,7 @@ def kernels(model, d, sweeps: int):
             lambda rn, rt, v, wl: nlgs_disks(*one, *disk, rn, rt, *v, *wl, 0.0, sweeps, 0, 1.0)
         )
         label = "nlgs_disks"
-    new = run(
-        lambda rn, rt, v, wl: solver.nlgs_one_part(
-            *one, *geo, rn, rt, *v, *wl, 0.0, sweeps, 0, *flags
-        )
-    )
+    new = run(lambda rn, rt, v, wl: solver.nlgs_one_part(b, w.pts, fac, rn, rt, tuple(v), wl, opts))
     return {"baseline": base, "new": new}, f"{label} -> nlgs_one_part"
 
 
@@ -766,6 +762,7 @@ def compile_one(name: str) -> float:
     geo = (w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt, w.bias, w.mu)
     rn, rt, v, wl = _fresh(m, d)
     args = (*geo, rn, rt, *v, *wl, 0.0, 2, 0, True, True, False, 1.0)
+    packed = (0.0, 2, 0, True, True, False, 1.0)
     if name == "prepare":  # only the pipeline, into the cache the kernels' runs copy
         return 0.0
     t0 = time.process_time()
@@ -774,11 +771,11 @@ def compile_one(name: str) -> float:
         disk = (w.i, w.j, w.nx, w.ny, w.cti, w.ctj, w.wnn, w.wtt, w.bias, 0.4, 0.0)
         nlgs_disks(nc, b[1], *disk, rn, rt, *v, *wl, 0.0, 2, 0, 1.0)
     elif name == "new one part":  # disks and polygons alike
-        solver.nlgs_one_part(nc, b[1], *args)
+        solver.nlgs_one_part(b, w.pts, w.fac, rn, rt, tuple(v), wl, packed)
     elif name == "baseline two parts":
         nlgs(b, *args)
     else:
-        solver.nlgs(b, *args)
+        solver.nlgs(b, w.pts, w.fac, rn, rt, tuple(v), wl, packed)
     return time.process_time() - t0
 
 

@@ -38,10 +38,10 @@ from cdsim.engine import simulate, solver, sync  # noqa: E402
 
 def _args(model, d, bounds):
     w = d.work.solver
-    v = [a.copy() for a in simulate._gather_bodies(model, d, w)]
-    return (bounds, w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt,
-            w.bias, w.mu, np.zeros_like(w.rn), np.zeros_like(w.rt), *v, d.wall_vx.copy(),
-            d.wall_vy.copy(), model.wall_nx, model.wall_ny, model.wall_inv_mass)  # fmt: skip
+    v = tuple(a.copy() for a in simulate._gather_bodies(model, d, w))
+    walls = (d.wall_vx.copy(), d.wall_vy.copy(), model.wall_nx, model.wall_ny,
+             model.wall_inv_mass)  # fmt: skip
+    return (bounds, w.pts, w.fac, np.zeros_like(w.rn), np.zeros_like(w.rt), v, walls)
 
 
 def sweep_ab(model, d, bounds, sweeps: int, repeat: int, flat=None) -> dict[str, float]:
@@ -54,19 +54,19 @@ def sweep_ab(model, d, bounds, sweeps: int, repeat: int, flat=None) -> dict[str,
     opts = (0.0, sweeps, 0, model.has_polygons, model.grain_friction, model.wall_friction, 1.0)
     a = _args(model, d, bounds)
     b = _args(model, d, bounds)
-    ra = solver.nlgs(*a, *opts)
-    rb = solver.nlgs_threads(*b, *opts)
-    assert ra == rb and np.array_equal(a[14], b[14]), "threads changed the numbers"
+    ra = solver.nlgs(*a, opts)
+    rb = solver.nlgs_threads(*b, opts)
+    assert ra == rb and np.array_equal(a[3], b[3]), "threads changed the numbers"
 
     def one_part():
         m1, d1 = flat
         b1 = d1.work.solver.bounds
         args = _args(m1, d1, b1)
-        solver.nlgs_one_part(d1.contacts.count, b1[1], *args[1:], *opts)
+        solver.nlgs_one_part(*args, opts)
 
     kernels = {
-        "one thread": lambda: solver.nlgs(*_args(model, d, bounds), *opts),
-        "two threads": lambda: solver.nlgs_threads(*_args(model, d, bounds), *opts),
+        "one thread": lambda: solver.nlgs(*_args(model, d, bounds), opts),
+        "two threads": lambda: solver.nlgs_threads(*_args(model, d, bounds), opts),
     }
     if flat is not None:
         kernels["one part"] = one_part

@@ -1,11 +1,14 @@
 """Compare two run files dataset by dataset: identical bits, or the largest difference.
 
     python scripts/compare_runs.py A.h5 B.h5
+    python scripts/compare_runs.py A.h5 B.h5 --added-ok   # B may hold datasets A lacks
 
 Prints one line per dataset that differs (its largest absolute difference) and a
 last line ``identical: N datasets`` or ``different: K of N datasets``; exits 0 when
 every dataset (records, steps table, static arrays) is bit-identical, 1 otherwise.
 Attributes (times, versions, hashes of the file's own making) are not compared.
+With ``--added-ok`` a dataset only in B (a column a newer cdsim adds, such as
+steps/natural_residual) is listed as added and not counted as a difference.
 Used to show where a code change moves trajectories and where it does not.
 """
 
@@ -29,13 +32,16 @@ def datasets(f: h5py.File) -> dict[str, np.ndarray]:
     return out
 
 
-def compare(a_path: str, b_path: str) -> int:
+def compare(a_path: str, b_path: str, added_ok: bool = False) -> int:
     """Print the differences of two run files; the number of differing datasets."""
     with h5py.File(a_path, "r") as fa, h5py.File(b_path, "r") as fb:
         a, b = datasets(fa), datasets(fb)
     differ = 0
     for name in sorted(set(a) | set(b)):
         if name not in a or name not in b:
+            if added_ok and name in b:
+                print(f"{name}: added in B")
+                continue
             print(f"{name}: only in {'A' if name in a else 'B'}")
             differ += 1
             continue
@@ -60,6 +66,7 @@ def compare(a_path: str, b_path: str) -> int:
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 3:
+    args = [a for a in sys.argv[1:] if a != "--added-ok"]
+    if len(args) != 2:
         sys.exit(__doc__)
-    sys.exit(1 if compare(sys.argv[1], sys.argv[2]) else 0)
+    sys.exit(1 if compare(args[0], args[1], added_ok="--added-ok" in sys.argv[1:]) else 0)

@@ -443,7 +443,7 @@ BAD = [
     ("bodies", "solver.max_iterations", 0, "solver.max_iterations", ["an integer >= 1, got 0"]),
     ("bodies", "solver.theta", 0.3, "solver.theta", ["must be a number in [0.5, 1], got 0.3"]),
     ("bodies", "solver.theta", 1.5, "solver.theta", ["in [0.5, 1]"]),
-    ("bodies", "solver.norm", "l2", "solver.norm", ["must be one of quad, max, got 'l2'"]),
+    ("bodies", "solver.norm", "l2", "solver.norm", ["must be one of quad, max, natural, got 'l2'"]),
     ("bodies", "solver.alert", 0, "solver.alert", ["must be a number > 0"]),
     ("bodies", "solver.verlet_skin", -0.1, "solver.verlet_skin", ["must be a number >= 0"]),
     ("bodies", "output.contacts", "yes", "output.contacts", ["must be true or false"]),

@@ -112,9 +112,8 @@ def _kernel_args(model, d):
     wv = (d.wall_vx.copy(), d.wall_vy.copy())
     rn = np.zeros_like(w.rn)
     rt = np.zeros_like(w.rt)
-    return (w.bounds, w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt,
-            w.bias, w.mu, rn, rt, *v, *wv, model.wall_nx, model.wall_ny,
-            model.wall_inv_mass)  # fmt: skip
+    walls = (*wv, model.wall_nx, model.wall_ny, model.wall_inv_mass)
+    return (w.bounds, w.pts, w.fac, rn, rt, tuple(v), walls)  # the kernels' arguments
 
 
 @pytest.mark.skipif(not sync.SUPPORTED, reason="the threaded sweep needs x86-64 Linux")
@@ -125,13 +124,13 @@ def test_threaded_kernel_gives_the_serial_numbers(coupled, norm):
     a = _kernel_args(model, d)
     b = _kernel_args(model, d)
     opts = (1e-9, 300, norm, coupled, True, True, 1.0)  # norm 0: quad, 1: max
-    r_serial = solver.nlgs(*a, *opts)
-    r_threads = solver.nlgs_threads(*b, *opts)
+    r_serial = solver.nlgs(*a, opts)
+    r_threads = solver.nlgs_threads(*b, opts)
     assert r_serial == r_threads
     assert r_serial[0] > 10  # real sweeps, not an immediate exit
-    for x, y in zip(a[14:19], b[14:19]):  # rn, rt, vx, vy, om
+    for x, y in zip((a[3], a[4], *a[5][:3]), (b[3], b[4], *b[5][:3])):  # rn, rt, vx, vy, om
         assert np.array_equal(x, y)
-    assert np.array_equal(a[21], b[21]) and np.array_equal(a[22], b[22])  # wall velocities
+    assert np.array_equal(a[6][0], b[6][0]) and np.array_equal(a[6][1], b[6][1])  # walls
 
 
 @pytest.mark.skipif(not sync.SUPPORTED, reason="the threaded sweep needs x86-64 Linux")
@@ -144,11 +143,11 @@ def test_threaded_kernel_with_one_thread_falls_back_to_the_same_numbers():
     before = numba.get_num_threads()
     numba.set_num_threads(1)
     try:
-        r_one = solver.nlgs_threads(*a, *opts)
+        r_one = solver.nlgs_threads(*a, opts)
     finally:
         numba.set_num_threads(before)
-    assert r_one == solver.nlgs(*b, *opts)
-    assert np.array_equal(a[14], b[14]) and np.array_equal(a[16], b[16])
+    assert r_one == solver.nlgs(*b, opts)
+    assert np.array_equal(a[3], b[3]) and np.array_equal(a[5][0], b[5][0])
 
 
 @pytest.mark.skipif(not sync.SUPPORTED, reason="the threaded sweep needs x86-64 Linux")
@@ -213,17 +212,13 @@ def test_residual_is_the_documented_norm(norm, threads):
     d = _prepared(m, data)
     w = d.work.solver
     nc = d.contacts.count
-    n_g = int(w.bounds[1])
     assert (w.bounds[4] > w.bounds[2]) == (threads == 2)
-    opts = (0.0, 0, norm, False, True, True, 1.0)
 
     def run(sweeps):
         a = _kernel_args(m, d)
-        if threads == 1:
-            out = solver.nlgs_one_part(nc, n_g, *a[1:], *opts[:1], sweeps, *opts[2:])
-        else:
-            out = solver.nlgs(*a, *opts[:1], sweeps, *opts[2:])
-        return out, a[14][:nc].copy(), a[15][:nc].copy()
+        opts = (0.0, sweeps, norm, False, True, True, 1.0)
+        kernel = solver.nlgs_one_part if threads == 1 else solver.nlgs
+        return kernel(*a, opts), a[3][:nc].copy(), a[4][:nc].copy()
 
     (_, _, _), rn0, rt0 = run(7)
     (it, res, ok), rn1, rt1 = run(8)

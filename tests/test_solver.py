@@ -245,13 +245,12 @@ def _run_kernel(model, d, two_parts, sweeps, relax, coupled=None, norm=0):
     wv = [d.wall_vx.copy(), d.wall_vy.copy()]
     rn, rt = np.zeros_like(w.rn), np.zeros_like(w.rt)
     coupled = model.has_polygons if coupled is None else coupled
-    args = (w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt, w.bias, w.mu,
-            rn, rt, *v, *wv, model.wall_nx, model.wall_ny, model.wall_inv_mass, 0.0, sweeps,
-            norm, coupled, model.grain_friction, model.wall_friction, relax)  # fmt: skip
-    if two_parts:
-        out = solver.nlgs(b, *args)
-    else:
-        out = solver.nlgs_one_part(nc, b[1], *args)
+    walls = (*wv, model.wall_nx, model.wall_ny, model.wall_inv_mass)
+    fac = solver.factors(nc, coupled, w.pts)
+    opts = simulate.solve_options(model, tol=0.0, max_iter=sweeps, norm=norm, coupled=coupled,
+                                  relax=relax)  # fmt: skip
+    kernel = solver.nlgs if two_parts else solver.nlgs_one_part
+    out = kernel(b, w.pts, fac, rn, rt, tuple(v), walls, opts)
     local = w.local[: model.n_bodies]
     vel = np.array([v[0][local], v[1][local], v[2][local]])
     return rn[:nc].copy(), rt[:nc].copy(), vel, np.array(wv), out
@@ -356,12 +355,10 @@ def test_relaxed_sweep_converges_to_the_local_laws(polygons, relax):
     v = [d.body_vx.copy(), d.body_vy.copy(), d.body_omega.copy()]
     wv = [d.wall_vx.copy(), d.wall_vy.copy()]
     rn, rt = np.zeros_like(w.rn), np.zeros_like(w.rt)
-    it, res, ok = solver.nlgs_one_part(
-        nc, w.bounds[1], w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt,
-        w.bias, w.mu, rn, rt, *v, model.body_inv_mass, model.body_inv_inertia, *wv,
-        model.wall_nx, model.wall_ny, model.wall_inv_mass, 1e-12, 100000, 0, polygons, True,
-        True, relax,
-    )  # fmt: skip
+    bodies = (*v, model.body_inv_mass, model.body_inv_inertia)
+    walls = (*wv, model.wall_nx, model.wall_ny, model.wall_inv_mass)
+    opts = (1e-12, 100000, 0, polygons, True, True, relax)
+    it, res, ok = solver.nlgs_one_part(w.bounds, w.pts, w.fac, rn, rt, bodies, walls, opts)
     assert ok and res < 1e-12
     vx, vy, om = v
     i = w.i[:nc]

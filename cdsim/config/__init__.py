@@ -67,7 +67,9 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
       tolerance                  number > 0                              1.666e-4
       max_iterations             integer >= 1                            10000
       theta                      number in [0.5, 1]                      0.5
-      norm                       quad | max                              quad
+      norm                       quad | max: a sweep's relative change   quad
+                                 of the impulses; natural: the
+                                 natural-map residual of the step
       alert                      number > 0, m                           - (engine picks)
       verlet_skin                number >= 0, m                          - (engine picks)
       parallel_tolerance         number in (0, 0.1], rad: two polygon    1.0e-3

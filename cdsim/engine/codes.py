@@ -13,6 +13,10 @@ SHAPE_NAMES = ("disk", "polygon")  # body_shape codes
 
 NORM_QUAD = 0
 NORM_MAX = 1
-NORM_NAMES = ("quad", "max")  # solver.norm: the NLGS convergence norm
+NORM_NATURAL = 2
+# solver.norm: the convergence norm. quad and max measure a sweep's change of the impulses
+# (cdsim.engine.solver); natural is the natural-map residual of the step's problem
+# (cdsim.engine.solver.residual), evaluated after every sweep
+NORM_NAMES = ("quad", "max", "natural")
 
 GAP_RECOVERY_METHODS = ("position", "velocity")  # solver.gap_recovery: how T acts

@@ -64,7 +64,7 @@ class Model:
     theta: float  # theta-method parameter in [0.5, 1]
     tolerance: float  # NLGS relative tolerance
     max_iterations: int  # NLGS iteration cap per step
-    norm: int  # NORM_QUAD or NORM_MAX
+    norm: int  # NORM_QUAD, NORM_MAX or NORM_NATURAL (cdsim.engine.codes)
     alert: float  # m: contact points with a predicted gap below it enter the solve
     verlet_skin: float  # m: Verlet skin of the candidate lists
     parallel_tolerance: float  # rad: polygon faces closer to anti-parallel touch edge to edge
@@ -145,6 +145,9 @@ class Data:
     iterations: int = 0
     residual: float = 0.0
     converged: bool = True
+    # the natural-map residual of the step's solve (cdsim.engine.solver.residual), whatever
+    # the norm the solve stopped on
+    natural_residual: float = 0.0
     work: Work = field(default_factory=lambda: Work())  # caches and scratch, not state
 
 

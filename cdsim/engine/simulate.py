@@ -17,7 +17,9 @@ Contract: :func:`step` advances ``data`` by ``model.dt`` in place:
 Afterwards ``data.contacts`` holds the contact points of the step (on x_m),
 ``data.contact_rn``/``contact_rt`` their impulses (N s; force = impulse / h),
 ``data.wall_reaction`` the force of each wall on the grains (N), and
-``data.iterations``/``data.residual``/``data.converged`` the solve's outcome.
+``data.iterations``/``data.residual``/``data.converged`` the solve's outcome and
+``data.natural_residual`` the natural-map residual of its impulses
+(:mod:`cdsim.engine.solver.residual`), whichever norm it stopped on.
 """
 
 from __future__ import annotations
@@ -220,13 +222,15 @@ class _Work:
     """Solver scratch arrays, reused between steps.
 
     Per contact point, in sweep order: i, j (sweep-local body numbers), arms,
-    Delassus blocks, bias, mu, rn, rt. Per sweep-local body slot
+    Delassus blocks, bias, mu, rn, rt, the blocks' factors (inn .. gm,
+    solver.factor_blocks); packed once a step by :func:`prepare` as the sweeps
+    take them: ``pts`` (i .. mu) and ``fac`` (inn .. gm). Per sweep-local body slot
     (solver.local_numbering): vx, vy, om, inv_mass, inv_inertia, gathered
     from the bodies before the solve and scattered back after it.
     """
 
     float_names = ("nx", "ny", "cni", "cti", "cnj", "ctj", "wnn", "wtt", "wnt", "bias", "mu",
-                   "rn", "rt")  # fmt: skip
+                   "rn", "rt", "inn", "int_", "itt", "gp", "gm")  # fmt: skip
     int_names = ("i", "j", "order")
 
     def __init__(self) -> None:
@@ -286,6 +290,10 @@ def prepare(model: Model, data: Data) -> None:
         work.i, work.j, work.nx, work.ny, work.cni, work.cti, work.cnj, work.ctj, work.wnn,
         work.wtt, work.wnt, work.bias, work.mu,
     )  # fmt: skip
+    work.pts = (work.i, work.j, work.nx, work.ny, work.cni, work.cti, work.cnj, work.ctj,
+                work.wnn, work.wtt, work.wnt, work.bias, work.mu)  # fmt: skip
+    work.fac = (work.inn, work.int_, work.itt, work.gp, work.gm)
+    solver.factor_blocks(nc, model.has_polygons, work.wnn, work.wtt, work.wnt, work.mu, *work.fac)
 
 
 def _recovery_scale(model: Model) -> float:
@@ -405,6 +413,23 @@ def use_threads(model: Model, bounds: np.ndarray) -> bool:
     )
 
 
+def solve_options(model: Model, **change: float | int | bool) -> tuple:
+    """The sweeps' opts = (tol, max_iter, norm, coupled, grain_friction, wall_friction,
+    relax) of the model (:mod:`cdsim.engine.solver.sweeps`), each its one type (the
+    kernels compile once); ``change`` overrides some by name (tol=..., max_iter=...)."""
+    o = {
+        "tol": float(model.tolerance), "max_iter": int(model.max_iterations),
+        "norm": int(model.norm), "coupled": bool(model.has_polygons),
+        "grain_friction": bool(model.grain_friction),
+        "wall_friction": bool(model.wall_friction), "relax": float(model.relaxation),
+    }  # fmt: skip
+    for k, v in change.items():
+        if k not in o:
+            raise KeyError(f"solve_options: no option {k!r} (options: {', '.join(o)})")
+        o[k] = type(o[k])(v)
+    return tuple(o.values())
+
+
 def solve(model: Model, data: Data) -> None:
     """Warm start, NLGS and store the impulses (in detection order) of the prepared points."""
     buf = data.contacts
@@ -423,24 +448,19 @@ def solve(model: Model, data: Data) -> None:
         old = data.contact_rp if data.contact_rp.size == prev.size else np.zeros(prev.size)
         solver.warm_start(new_key, nc, rank, data.contact_key[prev], old[prev], old[prev],
                           work.proj_p, work.proj_gap)  # fmt: skip
-    args_c = (nc, work.i, work.j, work.nx, work.ny, work.cni, work.cti, work.cnj, work.ctj)
     args_v = _gather_bodies(model, data, work)
     args_w = (data.wall_vx, data.wall_vy, model.wall_nx, model.wall_ny, model.wall_inv_mass)
-    solver.apply_impulses(*args_c, work.rn, work.rt, *args_v, *args_w)
+    pts = work.pts
+    solver.apply_impulses(nc, *pts[:8], work.rn, work.rt, *args_v, *args_w)
     b = work.bounds
+    opts = solve_options(model)
     if b[4] > b[2]:  # two parts (solver.threads: 2): the two-part kernels, same numbers
         kernel = solver.nlgs_threads if use_threads(model, b) else solver.nlgs
-        it, res, ok = kernel(
-            b, *args_c[1:], work.wnn, work.wtt, work.wnt, work.bias, work.mu, work.rn, work.rt,
-            *args_v, *args_w, model.tolerance, model.max_iterations, model.norm,
-            model.has_polygons, model.grain_friction, model.wall_friction, model.relaxation,
-        )  # fmt: skip
     else:  # one part: grain-grain points [0, b[1]), then every wall point
-        it, res, ok = solver.nlgs_one_part(
-            nc, b[1], *args_c[1:], work.wnn, work.wtt, work.wnt, work.bias, work.mu, work.rn,
-            work.rt, *args_v, *args_w, model.tolerance, model.max_iterations, model.norm,
-            model.has_polygons, model.grain_friction, model.wall_friction, model.relaxation,
-        )  # fmt: skip
+        kernel = solver.nlgs_one_part
+    it, res, ok = kernel(b, pts, work.fac, work.rn, work.rt, args_v, args_w, opts)
+    sum_e, sum_r = solver.natural_terms(nc, pts, work.rn, work.rt, args_v, args_w)
+    data.natural_residual = float(solver.natural_value(sum_e, sum_r))
     _scatter_bodies(data, work, args_v)
     data.iterations = int(it)
     data.residual = float(res)

@@ -89,7 +89,12 @@ Convergence (LMGC90's relative-change idea): after each sweep,
 quad = sqrt(sum |W dr|^2 / sum |W r|^2) with |W x|^2 = (W_nn x_n)^2 +
 (W_tt x_t)^2 summed over contacts (dr the change of the sweep), or
 max = max |W dr| / mean |W r|; the solve stops when the chosen norm is below
-the tolerance or at the iteration cap.
+the tolerance or at the iteration cap. These measure how much a sweep still
+changes, not how far the impulses are from a solution; ``norm: natural``
+stops on the natural-map residual ||r - proj_C(r - rho (u~ + mu |u_t| e_n))||
+/ ||r|| (:mod:`cdsim.engine.solver.residual`), which is zero only where every
+point's law holds. Every solve stores it (``data.natural_residual``), whatever
+norm it stopped on.
 """
 
 from __future__ import annotations
@@ -97,11 +102,12 @@ from __future__ import annotations
 from cdsim.engine.solver.local import factor_blocks, local_solve, local_solve_factored
 from cdsim.engine.solver.order import local_numbering, split_bodies, sweep_order
 from cdsim.engine.solver.prepare import apply_impulses, prepare, warm_start
-from cdsim.engine.solver.sweeps import nlgs, nlgs_one_part
+from cdsim.engine.solver.residual import natural_terms, natural_value
+from cdsim.engine.solver.sweeps import factors, nlgs, nlgs_one_part
 from cdsim.engine.solver.threads import nlgs_threads
 
 __all__ = [
-    "apply_impulses", "factor_blocks", "local_numbering", "local_solve", "local_solve_factored",
-    "nlgs", "nlgs_one_part", "nlgs_threads", "prepare", "split_bodies", "sweep_order",
-    "warm_start",
+    "apply_impulses", "factor_blocks", "factors", "local_numbering", "local_solve",
+    "local_solve_factored", "natural_terms", "natural_value", "nlgs", "nlgs_one_part",
+    "nlgs_threads", "prepare", "split_bodies", "sweep_order", "warm_start",
 ]  # fmt: skip

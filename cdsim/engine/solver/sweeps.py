@@ -16,6 +16,7 @@ import numpy as np
 
 from cdsim.engine import jit
 from cdsim.engine.solver.local import factor_blocks, local_solve_factored
+from cdsim.engine.solver.residual import natural_terms, natural_value
 
 # --- the point updates, each written once ------------------------------------------------
 #
@@ -27,13 +28,13 @@ from cdsim.engine.solver.local import factor_blocks, local_solve_factored
 # if written out by hand. The helpers called once per point take and return scalars
 # only: an array argument of an inlined call is still reference-counted at every call
 # (an atomic increment and decrement per array), which a loop over points should not
-# pay. _grain_range and _wall_range, called once per range of points, take their arrays
-# in tuples (a call of more than 30 arguments compiles to a *args call, which numba does
-# not inline):
+# pay. The public kernels, _grain_range and _wall_range take their arrays in these tuples,
+# which the caller packs once a step (cdsim.engine.simulate.prepare), and the solve's
+# scalars as opts = (tol, max_iter, norm, coupled, grain_friction, wall_friction, relax):
 #
 #   pts    = (c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
 #             c_mu), each (n_c,) per point in sweep order (prepare);
-#   fac    = (inn, int_, itt, gp, gm), each (n_c,) (factor_blocks);
+#   fac    = (inn, int_, itt, gp, gm), each (n_c,) (factors: factor_blocks);
 #   bodies = (vx, vy, om, inv_mass, inv_inertia), each (n_local,) (local_numbering);
 #   walls  = (wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass), each (n_walls,).
 
@@ -392,13 +393,23 @@ def _residual(sums, n_c, norm):
     return _norm_value(sum_d, sum_r, sum_abs_r, max_d, n_c, norm)
 
 
+@jit.hot
+def _natural_norm(n_c, pts, rn, rt, bodies, walls):
+    """(residual, stop) of a sweep for norm 2 (natural): the natural-map residual of the
+    points' impulses and velocities (:func:`cdsim.engine.solver.residual.natural_terms`);
+    stop is always False (a zero residual is below any tolerance)."""
+    sum_e, sum_r = natural_terms(n_c, pts, rn, rt, bodies, walls)
+    return natural_value(sum_e, sum_r), False
+
+
 @jit.kernel
 def _norm_value(sum_d, sum_r, sum_abs_r, max_d, n_c, norm):
     """(residual, stop) of a sweep from its norm terms (scalars in, scalars out).
 
     quad (norm 0) = sqrt(sum |W dr|^2 / sum |W r|^2); max (norm 1) =
     max |W dr| / mean |W r| (max_d is max |W dr|^2). stop without a residual
-    when every impulse is zero (nothing to converge).
+    when every impulse is zero (nothing to converge). Norm 2 (natural) is not a
+    sweep's change: the callers evaluate it with :func:`_natural_norm`.
     """
     if sum_r <= 0.0:
         return 0.0, True
@@ -408,14 +419,15 @@ def _norm_value(sum_d, sum_r, sum_abs_r, max_d, n_c, norm):
 
 
 @jit.hot
-def _factors(n_c, coupled, c_wnn, c_wtt, c_wnt, c_mu):
-    """fac = (inn, int_, itt, gp, gm), each (n_c,): :func:`factor_blocks` of the n_c points."""
+def factors(n_c, coupled, pts):
+    """fac = (inn, int_, itt, gp, gm), each (n_c,): :func:`factor_blocks` of the n_c points
+    of pts (the points' packed arrays, module comment); what prepare builds once a step."""
     inn = np.empty(n_c)
     int_ = np.empty(n_c)
     itt = np.empty(n_c)
     gp = np.empty(n_c)
     gm = np.empty(n_c)
-    factor_blocks(n_c, coupled, c_wnn, c_wtt, c_wnt, c_mu, inn, int_, itt, gp, gm)
+    factor_blocks(n_c, coupled, pts[8], pts[9], pts[10], pts[12], inn, int_, itt, gp, gm)
     return inn, int_, itt, gp, gm
 
 
@@ -423,7 +435,7 @@ def _factors(n_c, coupled, c_wnn, c_wtt, c_wnt, c_mu):
 def _one_part_sweep(
     n_c, n_g, coupled, grain_friction, wall_friction, relax, pts, fac, rn, rt, bodies, walls
 ):  # fmt: skip
-    """One sweep of :func:`nlgs_one_part`: the grain-grain points [0, n_g), then the wall
+    """One sweep of the one-part layout: the grain-grain points [0, n_g), then the wall
     points [n_g, n_c); returns (sum |W dr|^2, sum |W r|^2) over both, in that order."""
     sum_d, sum_r = _grain_range(
         0, n_g, grain_friction, coupled, relax, 0.0, 0.0, pts, fac, rn, rt, bodies
@@ -433,53 +445,33 @@ def _one_part_sweep(
     )
 
 
-@jit.hot
-def nlgs_one_part(
-    n_c, n_g, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
-    c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
-    wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
-    tol, max_iter, norm, coupled, grain_friction, wall_friction, relax,
-):  # fmt: skip
-    """One-part NLGS (solver.threads: 1): each sweep updates the grain-grain points
-    [0, n_g), then the grain-wall points [n_g, n_c), in that order.
+@jit.inline
+def _sweep_once(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, sums, prev):
+    """One Gauss-Seidel sweep of the layout and its (residual, stop) by opts' norm.
 
-    Shapes: (n_c,) per point in sweep order (:func:`prepare`), (n_bodies,) per
-    body, (n_walls,) per wall; j = -1 - wall for a wall point. On entry
-    (vx, vy, om, wall velocities) must equal v_free + M^-1 H r for the entry
-    impulses (rn, rt); they, rn and rt are updated in place, velocities after
-    every point update (Gauss-Seidel). Returns (iterations, residual,
-    converged): the sweeps stop when the norm (module docstring; norm 0 quad,
-    1 max) is below tol, or after max_iter sweeps.
-
-    The point updates (:func:`_grain_range`, :func:`_wall_range`) are those of
-    the two-part sweep :func:`nlgs`: r <- proj_C(r0 + omega (r* - r0)) with r*
-    the exact solution of the point's Signorini-Coulomb problem given the
-    others' impulses (:func:`_local_solution`), relax = omega in (0, 2), 1
-    plain NLGS. Its fixed points, where every local law holds, are those of
-    omega = 1.
-
-    coupled: some point may have W_nt != 0 (polygons): the exact 2x2 solve
-    :func:`local_solve_factored`, the blocks factored once per call by
-    :func:`factor_blocks`. False: every W_nt and normal arm is zero (disks:
-    :func:`prepare` stores them so) and the branchless decoupled solution runs,
-    reading no normal arm. grain_friction / wall_friction: False when every
-    grain-grain / grain-wall point is frictionless; their points then take the
-    normal-only update.
+    two_parts False: :func:`_one_part_sweep` (segments 0-1 and 5 of
+    :func:`cdsim.engine.solver.order.sweep_order` are then [0, n_g) and [n_g, n_c));
+    True: :func:`_sweep_segments` over the serial points, part 0, part 1, with the
+    norm terms summed per part in a fixed order (:func:`_residual`). prev (2, n_c):
+    the max norm's copy of the impulses (norm 1 only).
     """
-    if n_c == 0:
-        return 0, 0.0, True
-    pts = (c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias, c_mu)
-    fac = _factors(n_c, coupled, c_wnn, c_wtt, c_wnt, c_mu)
-    bodies = (vx, vy, om, inv_mass, inv_inertia)
-    walls = (wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass)
-    rn_prev = np.empty(n_c if norm == 1 else 0)
-    rt_prev = np.empty(n_c if norm == 1 else 0)
-    it = 0
-    res = 0.0
-    while it < max_iter:
-        it += 1
+    tol, max_iter, norm, coupled, grain_friction, wall_friction, relax = opts
+    n_c = bounds[7]
+    rn_prev = prev[0]
+    rt_prev = prev[1]
+    if norm == 1:
+        _keep_impulses(n_c, rn, rt, rn_prev, rt_prev)
+    if two_parts:
+        _sweep_segments(
+            np.int64(0), np.int64(7), bounds, pts, fac, rn, rt, bodies, walls, coupled,
+            grain_friction, wall_friction, relax, sums,
+        )  # fmt: skip
         if norm == 1:
-            _keep_impulses(n_c, rn, rt, rn_prev, rt_prev)
+            max_d, sum_abs_r = _max_norm_terms(n_c, pts[8], pts[9], rn, rt, rn_prev, rt_prev)
+            _store_max_norm_terms(max_d, sum_abs_r, sums)
+        res, stop = _residual(sums, n_c, norm)
+    else:
+        n_g = bounds[1]
         # coupled passed as a constant (see _grain_range); on the disk path omega = 1 as
         # well, so plain NLGS there carries no relaxation step (the polygon path tests
         # relax per point, a small part of its work)
@@ -501,53 +493,74 @@ def nlgs_one_part(
         max_d = 0.0
         sum_abs_r = 0.0
         if norm == 1:
-            max_d, sum_abs_r = _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev)
-        res, empty = _norm_value(sum_d, sum_r, sum_abs_r, max_d, n_c, norm)
-        if empty or res < tol:
-            return it, res, True
-    return it, res, False
+            max_d, sum_abs_r = _max_norm_terms(n_c, pts[8], pts[9], rn, rt, rn_prev, rt_prev)
+        res, stop = _norm_value(sum_d, sum_r, sum_abs_r, max_d, n_c, norm)
+    if norm == 2:  # the natural-map residual (cdsim.engine.solver.residual)
+        res, stop = _natural_norm(n_c, pts, rn, rt, bodies, walls)
+    return res, stop
 
 
-@jit.hot
-def _nlgs_serial(
-    bounds, pts, fac, rn, rt, bodies, walls, tol, max_iter, norm, coupled, grain_friction,
-    wall_friction, relax, sums,
-):  # fmt: skip
-    """The sweeps of :func:`nlgs` on one thread: the serial points, part 0, part 1."""
-    n_c = bounds[7]
-    c_wnn, c_wtt = pts[8], pts[9]
+@jit.inline
+def _until_converged(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts):
+    """The until-converged loop, written once: sweeps until the norm is below tol or
+    max_iter sweeps; returns (iterations, residual, converged)."""
+    tol = opts[0]
+    max_iter = opts[1]
+    if bounds[7] == 0:
+        return 0, 0.0, True
+    sums = np.zeros((4, 8))  # norm terms: part 0, part 1, serial points of thread 0, 1
+    prev = np.empty((2, bounds[7] if opts[2] == 1 else 0))
     it = 0
     res = 0.0
-    rn_prev = np.empty(n_c if norm == 1 else 0)
-    rt_prev = np.empty(n_c if norm == 1 else 0)
     while it < max_iter:
         it += 1
-        if norm == 1:
-            _keep_impulses(n_c, rn, rt, rn_prev, rt_prev)
-        # the serial points (across the cut, on moving walls), then part 0 and part 1
-        _sweep_segments(
-            np.int64(0), np.int64(7), bounds, pts, fac, rn, rt, bodies, walls, coupled,
-            grain_friction, wall_friction, relax, sums,
-        )  # fmt: skip
-        if norm == 1:
-            max_d, sum_abs_r = _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev)
-            _store_max_norm_terms(max_d, sum_abs_r, sums)
-        res, stop = _residual(sums, n_c, norm)
+        res, stop = _sweep_once(
+            two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, sums, prev
+        )
         if stop or res < tol:
             return it, res, True
     return it, res, False
 
 
 @jit.hot
-def nlgs(
-    bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
-    c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
-    wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
-    tol, max_iter, norm, coupled, grain_friction, wall_friction, relax,
-):  # fmt: skip
+def nlgs_one_part(bounds, pts, fac, rn, rt, bodies, walls, opts):
+    """One-part NLGS (solver.threads: 1): each sweep updates the grain-grain points
+    [0, n_g), then the grain-wall points [n_g, n_c), in that order (n_g = bounds[1],
+    n_c = bounds[7]: the one-part layout of :func:`cdsim.engine.solver.order.sweep_order`).
+
+    Arguments, packed once a step by the caller (module comment): pts (13 arrays,
+    (n_c,) per point in sweep order, j = -1 - wall for a wall point), fac
+    (:func:`factors` of pts), rn and rt ((2 n_c,) at least: the impulses in [0, n_c),
+    the rest scratch), bodies ((n_local,) per sweep-local body slot), walls
+    ((n_walls,) each), opts = (tol, max_iter, norm, coupled, grain_friction,
+    wall_friction, relax). On entry (vx, vy, om, wall velocities) must equal
+    v_free + M^-1 H r for the entry impulses (rn, rt); they, rn and rt are updated in
+    place, velocities after every point update (Gauss-Seidel). Returns (iterations,
+    residual, converged): the sweeps stop when the norm (module docstring; norm 0
+    quad, 1 max, 2 natural: :mod:`cdsim.engine.solver.residual`) is below tol, or
+    after max_iter sweeps.
+
+    The point updates (:func:`_grain_range`, :func:`_wall_range`) are those of
+    the two-part sweep :func:`nlgs`: r <- proj_C(r0 + omega (r* - r0)) with r*
+    the exact solution of the point's Signorini-Coulomb problem given the
+    others' impulses (:func:`_local_solution`), relax = omega in (0, 2), 1
+    plain NLGS. Its fixed points, where every local law holds, are those of
+    omega = 1.
+
+    coupled: some point may have W_nt != 0 (polygons): the exact 2x2 solve
+    :func:`local_solve_factored` with the blocks' factors fac. False: every W_nt
+    and normal arm is zero (disks: :func:`prepare` stores them so) and the
+    branchless decoupled solution runs, reading no normal arm. grain_friction /
+    wall_friction: False when every grain-grain / grain-wall point is
+    frictionless; their points then take the normal-only update.
+    """
+    return _until_converged(False, bounds, pts, fac, rn, rt, bodies, walls, opts)
+
+
+@jit.hot
+def nlgs(bounds, pts, fac, rn, rt, bodies, walls, opts):
     """Two-part NLGS (solver.threads: 2) on one thread; arguments and result as
-    :func:`nlgs_one_part`, with bounds (8,) the seven segments of :func:`sweep_order`
-    in place of (n_c, n_g).
+    :func:`nlgs_one_part`, bounds (8,) the seven segments of :func:`sweep_order`.
 
     Each sweep updates the serial points (segment 4 across the cut, 5 and 6 on
     imposed-force walls), then part 0 (segments 0-1) and part 1 (segments
@@ -558,14 +571,4 @@ def nlgs(
     a fixed order (:func:`_residual`), so one thread or two give the same
     residual.
     """
-    if bounds[7] == 0:
-        return 0, 0.0, True
-    pts = (c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias, c_mu)
-    fac = _factors(bounds[7], coupled, c_wnn, c_wtt, c_wnt, c_mu)
-    bodies = (vx, vy, om, inv_mass, inv_inertia)
-    walls = (wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass)
-    sums = np.zeros((4, 8))  # norm terms: part 0, part 1, serial points of thread 0, 1
-    return _nlgs_serial(
-        bounds, pts, fac, rn, rt, bodies, walls, tol, max_iter, norm, coupled, grain_friction,
-        wall_friction, relax, sums,
-    )  # fmt: skip
+    return _until_converged(True, bounds, pts, fac, rn, rt, bodies, walls, opts)

@@ -13,13 +13,13 @@ from numba import prange
 
 from cdsim.engine import jit, sync
 from cdsim.engine.solver.sweeps import (
-    _factors,
     _keep_impulses,
     _max_norm_terms,
-    _nlgs_serial,
+    _natural_norm,
     _residual,
     _store_max_norm_terms,
     _sweep_segments,
+    nlgs,
 )
 
 _REGISTERED = 16  # sync slots (64 bytes apart): threads started, stop flag
@@ -29,12 +29,7 @@ _START_SPINS = 20000  # rounds thread 0 waits for thread 1 before solving alone
 
 
 @jit.hot
-def _nlgs_worker(
-    p, state, sums, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn,
-    c_wtt, c_wnt, c_bias, c_mu, inn, int_, itt, gp, gm, rn, rt, vx, vy, om, inv_mass,
-    inv_inertia, wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
-    tol, max_iter, norm, coupled, grain_friction, wall_friction, relax,
-):  # fmt: skip
+def _nlgs_worker(p, state, sums, bounds, pts, fac, rn, rt, bodies, walls, opts):
     """Thread p of :func:`nlgs_threads`: sweeps its part; thread 0 also the serial points.
 
     Returns (iterations, residual, converged) on thread 0, (0, 0.0, True) on
@@ -51,10 +46,8 @@ def _nlgs_worker(
     solves alone with the serial sweeps (same order, same numbers) and
     thread 1 returns at once when it starts.
     """
-    pts = (c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias, c_mu)
-    fac = (inn, int_, itt, gp, gm)
-    bodies = (vx, vy, om, inv_mass, inv_inertia)
-    walls = (wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass)
+    tol, max_iter, norm, coupled, grain_friction, wall_friction, relax = opts
+    c_wnn, c_wtt = pts[8], pts[9]
     flags = (coupled, grain_friction, wall_friction, relax, sums)
     # positions in _SEGMENT_ORDER, as int64 whatever the type of p: the serial points of
     # thread 0 [zero, two), of thread 1 [two, two + 1), this thread's part [mine, mine + 2)
@@ -75,9 +68,7 @@ def _nlgs_worker(
             if spins > sync.SPINS_BEFORE_YIELD:
                 sync.yield_core()
             if spins > _START_SPINS and sync.atomic_cas(state, _REGISTERED, 1, _SERIAL):
-                return _nlgs_serial(
-                    bounds, pts, fac, rn, rt, bodies, walls, tol, max_iter, norm, *flags
-                )
+                return nlgs(bounds, pts, fac, rn, rt, bodies, walls, opts)
     n_c = bounds[7]
     rn_prev = np.empty(n_c if norm == 1 and p == 0 else 0)
     rt_prev = np.empty(n_c if norm == 1 and p == 0 else 0)
@@ -92,7 +83,10 @@ def _nlgs_worker(
                 if norm == 1:
                     terms = _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev)
                     _store_max_norm_terms(terms[0], terms[1], sums)
-                res, stop = _residual(sums, n_c, norm)
+                if norm == 2:  # thread 1 waits at the barrier: the velocities are still
+                    res, stop = _natural_norm(n_c, pts, rn, rt, bodies, walls)
+                else:
+                    res, stop = _residual(sums, n_c, norm)
                 ok = stop or res < tol
                 if ok or it >= max_iter:
                     sync.atomic_add(state, _STOP, 1)
@@ -114,12 +108,7 @@ def _nlgs_worker(
 
 
 @jit.hot_parallel
-def nlgs_threads(
-    bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
-    c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
-    wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
-    tol, max_iter, norm, coupled, grain_friction, wall_friction, relax,
-):  # fmt: skip
+def nlgs_threads(bounds, pts, fac, rn, rt, bodies, walls, opts):
     """:func:`nlgs` with parts 0 and 1 swept at the same time on two threads; same result.
 
     Parts 0 and 1 share no body and no moving wall (:func:`sweep_order`), so
@@ -135,7 +124,6 @@ def nlgs_threads(
     state = np.empty(32, np.int64)
     for a in range(32):
         state[a] = 0
-    inn, int_, itt, gp, gm = _factors(bounds[7], coupled, c_wnn, c_wtt, c_wnt, c_mu)
     sums = np.zeros((4, 8))  # rows 64 bytes apart: the two threads write their own
     # each thread's answer, written here rather than inside the worker: a store the
     # parallel region cannot see would not be read back reliably after it
@@ -143,12 +131,7 @@ def nlgs_threads(
     out_res = np.zeros(2)
     out_ok = np.zeros(2, np.bool_)
     for p in prange(2):
-        it, res, ok = _nlgs_worker(
-            p, state, sums, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj,
-            c_wnn, c_wtt, c_wnt, c_bias, c_mu, inn, int_, itt, gp, gm, rn, rt, vx, vy, om,
-            inv_mass, inv_inertia, wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass, tol,
-            max_iter, norm, coupled, grain_friction, wall_friction, relax,
-        )  # fmt: skip
+        it, res, ok = _nlgs_worker(p, state, sums, bounds, pts, fac, rn, rt, bodies, walls, opts)
         out_it[p] = it
         out_res[p] = res
         out_ok[p] = ok
