@@ -85,7 +85,7 @@ def sweep_cost(model, data, sweeps: int, kernel: str, mu_grain: float):
         # the polygon copy with the exact 2x2 solve (coupled=True) on the same points
         solver.nlgs_one_part(
             w.bounds, pts, fac, rn, rt, (*v, *inv), (*wv, *walls),
-            (0.0, sweeps, 0, coupled, mu_grain > 0.0, model.wall_friction, 1.0),
+            (0.0, sweeps, 0, coupled, mu_grain > 0.0, model.wall_friction, 1.0, 0),
         )  # fmt: skip
 
     run()

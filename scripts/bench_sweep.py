@@ -689,7 +689,7 @@ def kernels(model, d, sweeps: int):
     two = b[4] > b[2]
     geo = (w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt, w.bias, w.mu)
     flags = (model.has_polygons, model.grain_friction, model.wall_friction, 1.0)
-    opts = (0.0, sweeps, 0, *flags)  # the packed kernels' scalars
+    opts = (0.0, sweeps, 0, *flags, 0)  # the packed kernels' scalars (method 0: nlgs)
     fac = solver.factors(nc, model.has_polygons, w.pts)
 
     def run(kernel):
@@ -762,7 +762,7 @@ def compile_one(name: str) -> float:
     geo = (w.i, w.j, w.nx, w.ny, w.cni, w.cti, w.cnj, w.ctj, w.wnn, w.wtt, w.wnt, w.bias, w.mu)
     rn, rt, v, wl = _fresh(m, d)
     args = (*geo, rn, rt, *v, *wl, 0.0, 2, 0, True, True, False, 1.0)
-    packed = (0.0, 2, 0, True, True, False, 1.0)
+    packed = (0.0, 2, 0, True, True, False, 1.0, 0)
     if name == "prepare":  # only the pipeline, into the cache the kernels' runs copy
         return 0.0
     t0 = time.process_time()

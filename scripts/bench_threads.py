@@ -51,7 +51,7 @@ def sweep_ab(model, d, bounds, sweeps: int, repeat: int, flat=None) -> dict[str,
     a default solve runs (nlgs_one_part) in the same rounds (the same
     points in its own one-part order).
     """
-    opts = (0.0, sweeps, 0, model.has_polygons, model.grain_friction, model.wall_friction, 1.0)
+    opts = (0.0, sweeps, 0, model.has_polygons, model.grain_friction, model.wall_friction, 1.0, 0)
     a = _args(model, d, bounds)
     b = _args(model, d, bounds)
     ra = solver.nlgs(*a, opts)

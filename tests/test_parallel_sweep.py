@@ -123,7 +123,7 @@ def test_threaded_kernel_gives_the_serial_numbers(coupled, norm):
     d = _prepared(model, data)
     a = _kernel_args(model, d)
     b = _kernel_args(model, d)
-    opts = (1e-9, 300, norm, coupled, True, True, 1.0)  # norm 0: quad, 1: max
+    opts = (1e-9, 300, norm, coupled, True, True, 1.0, 0)  # norm 0: quad, 1: max
     r_serial = solver.nlgs(*a, opts)
     r_threads = solver.nlgs_threads(*b, opts)
     assert r_serial == r_threads
@@ -139,7 +139,7 @@ def test_threaded_kernel_with_one_thread_falls_back_to_the_same_numbers():
     d = _prepared(model, data)
     a = _kernel_args(model, d)
     b = _kernel_args(model, d)
-    opts = (1e-6, 100, 0, False, True, True, 1.0)
+    opts = (1e-6, 100, 0, False, True, True, 1.0, 0)
     before = numba.get_num_threads()
     numba.set_num_threads(1)
     try:
@@ -216,7 +216,7 @@ def test_residual_is_the_documented_norm(norm, threads):
 
     def run(sweeps):
         a = _kernel_args(m, d)
-        opts = (0.0, sweeps, norm, False, True, True, 1.0)
+        opts = (0.0, sweeps, norm, False, True, True, 1.0, 0)
         kernel = solver.nlgs_one_part if threads == 1 else solver.nlgs
         return kernel(*a, opts), a[3][:nc].copy(), a[4][:nc].copy()
 

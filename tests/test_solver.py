@@ -357,7 +357,7 @@ def test_relaxed_sweep_converges_to_the_local_laws(polygons, relax):
     rn, rt = np.zeros_like(w.rn), np.zeros_like(w.rt)
     bodies = (*v, model.body_inv_mass, model.body_inv_inertia)
     walls = (*wv, model.wall_nx, model.wall_ny, model.wall_inv_mass)
-    opts = (1e-12, 100000, 0, polygons, True, True, relax)
+    opts = (1e-12, 100000, 0, polygons, True, True, relax, 0)
     it, res, ok = solver.nlgs_one_part(w.bounds, w.pts, w.fac, rn, rt, bodies, walls, opts)
     assert ok and res < 1e-12
     vx, vy, om = v

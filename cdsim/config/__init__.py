@@ -94,6 +94,9 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
                                  swept by two threads at once (another
                                  sweep order than 1, so other numbers;
                                  the same with one core or two)
+      method                     nlgs | nncg: the solve's algorithm;     nlgs
+                                 nncg (nonlinear conjugate gradient
+                                 over the NLGS sweeps) on one thread
     stages                       non-empty list; each has name (unique, R),
                                  kind (R) and every (integer >= 1, overrides
                                  output.every for the stage; -)
@@ -160,7 +163,7 @@ from typing import Any, ClassVar
 
 import yaml
 
-from cdsim.engine.codes import GAP_RECOVERY_METHODS, NORM_NAMES, SHAPE_NAMES
+from cdsim.engine.codes import GAP_RECOVERY_METHODS, METHOD_NAMES, NORM_NAMES, SHAPE_NAMES
 
 # --- defaults: the only place they are written --------------------------------
 DEFAULT_SEED = 0
@@ -182,6 +185,7 @@ DEFAULT_GAP_RECOVERY = (
 )
 DEFAULT_GAP_RECOVERY_SLOP = 0.0  # m: penetration the projection leaves alone
 DEFAULT_THREADS = 1  # threads of the NLGS sweep (1 or 2; 2 sweeps in two parts)
+DEFAULT_METHOD = "nlgs"  # the algorithm of a step's solve
 DEFAULT_ISOTROPIC_MAX_DURATION = 20.0  # s
 DEFAULT_RELAXATION_TIME = 0.01  # s, isotropic phase 0: grain velocities toward the homothetic field
 DEFAULT_STRESS_CONTROL_FROM = 0.9  # x confining_stress on both moving walls: phase 1 begins
@@ -299,6 +303,7 @@ class SolverSpec:
     gap_recovery: str = DEFAULT_GAP_RECOVERY  # "position" | "velocity"
     gap_recovery_slop: float = DEFAULT_GAP_RECOVERY_SLOP  # m; position only
     threads: int = DEFAULT_THREADS  # 1 | 2: one sweep order, or two parts on two threads
+    method: str = DEFAULT_METHOD  # "nlgs" | "nncg"
 
 
 @dataclass(frozen=True)
@@ -934,6 +939,7 @@ def _parse_solver(top: _Section) -> SolverSpec:
         gap_recovery=s.get("gap_recovery", _choice(GAP_RECOVERY_METHODS), DEFAULT_GAP_RECOVERY),
         gap_recovery_slop=s.get("gap_recovery_slop", _NON_NEGATIVE, DEFAULT_GAP_RECOVERY_SLOP),
         threads=s.get("threads", _integer(1, 2), DEFAULT_THREADS),
+        method=s.get("method", _choice(METHOD_NAMES), DEFAULT_METHOD),
     )
     if spec.gap_recovery_slop > 0.0 and spec.gap_recovery != "position":
         raise ConfigError(
@@ -1301,6 +1307,7 @@ NEUTRAL_ADDITIONS = {
     ("solver", "gap_recovery"): DEFAULT_GAP_RECOVERY,
     ("solver", "gap_recovery_slop"): 0.0,
     ("solver", "parallel_tolerance"): DEFAULT_PARALLEL_TOLERANCE,
+    ("solver", "method"): DEFAULT_METHOD,
 }
 # Stage keys added later, with the value every run file written before them had: an
 # isotropic stage switched to stress control at 0.9 sigma0; other kinds have none (None).

@@ -20,3 +20,8 @@ NORM_NATURAL = 2
 NORM_NAMES = ("quad", "max", "natural")
 
 GAP_RECOVERY_METHODS = ("position", "velocity")  # solver.gap_recovery: how T acts
+
+METHOD_NLGS = 0
+METHOD_NNCG = 1
+# solver.method: the algorithm of a step's solve (cdsim.engine.solver.sweeps._until_converged)
+METHOD_NAMES = ("nlgs", "nncg")

@@ -27,7 +27,7 @@ from typing import Protocol
 import numpy as np
 
 from . import jit
-from .codes import GAP_RECOVERY_METHODS, NORM_NAMES
+from .codes import GAP_RECOVERY_METHODS, METHOD_NAMES, NORM_NAMES
 from .contacts import ContactBuffer
 from .shapes import SHAPE_DISK, SHAPE_POLYGON, body_area, body_inertia
 
@@ -73,6 +73,7 @@ class Model:
     gap_recovery: str  # "position": cdsim.engine.projection; "velocity": bias in the law
     gap_recovery_slop: float  # m: penetration the projection leaves alone
     threads: int  # NLGS: 1 one part (solver.nlgs_one_part); 2 two parts on two threads
+    method: int  # METHOD_NLGS or METHOD_NNCG (cdsim.engine.codes): the solve's algorithm
 
     @property
     def has_polygons(self) -> bool:
@@ -283,6 +284,7 @@ def make_model(
         gap_recovery=GAP_RECOVERY_METHODS[GAP_RECOVERY_METHODS.index(solver.gap_recovery)],
         gap_recovery_slop=float(solver.gap_recovery_slop),
         threads=int(solver.threads),
+        method=METHOD_NAMES.index(solver.method),
     )
 
 

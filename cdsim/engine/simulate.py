@@ -30,6 +30,7 @@ import numba
 import numpy as np
 
 from . import collide, jit, partition, projection, solver, sync
+from .codes import METHOD_NLGS
 from .contacts import ContactBuffer, contact_keys
 from .model import Data, Model, wall_velocity_modes
 
@@ -415,13 +416,14 @@ def use_threads(model: Model, bounds: np.ndarray) -> bool:
 
 def solve_options(model: Model, **change: float | int | bool) -> tuple:
     """The sweeps' opts = (tol, max_iter, norm, coupled, grain_friction, wall_friction,
-    relax) of the model (:mod:`cdsim.engine.solver.sweeps`), each its one type (the
+    relax, method) of the model (:mod:`cdsim.engine.solver.sweeps`), each its one type (the
     kernels compile once); ``change`` overrides some by name (tol=..., max_iter=...)."""
     o = {
         "tol": float(model.tolerance), "max_iter": int(model.max_iterations),
         "norm": int(model.norm), "coupled": bool(model.has_polygons),
         "grain_friction": bool(model.grain_friction),
         "wall_friction": bool(model.wall_friction), "relax": float(model.relaxation),
+        "method": int(model.method),
     }  # fmt: skip
     for k, v in change.items():
         if k not in o:
@@ -455,7 +457,8 @@ def solve(model: Model, data: Data) -> None:
     b = work.bounds
     opts = solve_options(model)
     if b[4] > b[2]:  # two parts (solver.threads: 2): the two-part kernels, same numbers
-        kernel = solver.nlgs_threads if use_threads(model, b) else solver.nlgs
+        threads = use_threads(model, b) and model.method == METHOD_NLGS  # nlgs only
+        kernel = solver.nlgs_threads if threads else solver.nlgs
     else:  # one part: grain-grain points [0, b[1]), then every wall point
         kernel = solver.nlgs_one_part
     it, res, ok = kernel(b, pts, work.fac, work.rn, work.rt, args_v, args_w, opts)

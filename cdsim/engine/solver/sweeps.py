@@ -30,7 +30,8 @@ from cdsim.engine.solver.residual import natural_terms, natural_value
 # (an atomic increment and decrement per array), which a loop over points should not
 # pay. The public kernels, _grain_range and _wall_range take their arrays in these tuples,
 # which the caller packs once a step (cdsim.engine.simulate.prepare), and the solve's
-# scalars as opts = (tol, max_iter, norm, coupled, grain_friction, wall_friction, relax):
+# scalars as opts = (tol, max_iter, norm, coupled, grain_friction, wall_friction, relax,
+# method):
 #
 #   pts    = (c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt, c_bias,
 #             c_mu), each (n_c,) per point in sweep order (prepare);
@@ -447,7 +448,8 @@ def _one_part_sweep(
 
 @jit.inline
 def _sweep_once(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, sums, prev):
-    """One Gauss-Seidel sweep of the layout and its (residual, stop) by opts' norm.
+    """One Gauss-Seidel sweep of the layout: (residual, stop) by opts' norm, and the
+    sweep's sum |W dr|^2 (the quad norm's numerator, whatever the norm).
 
     two_parts False: :func:`_one_part_sweep` (segments 0-1 and 5 of
     :func:`cdsim.engine.solver.order.sweep_order` are then [0, n_g) and [n_g, n_c));
@@ -455,7 +457,7 @@ def _sweep_once(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, sums, 
     norm terms summed per part in a fixed order (:func:`_residual`). prev (2, n_c):
     the max norm's copy of the impulses (norm 1 only).
     """
-    tol, max_iter, norm, coupled, grain_friction, wall_friction, relax = opts
+    norm, coupled, grain_friction, wall_friction, relax = opts[2:7]
     n_c = bounds[7]
     rn_prev = prev[0]
     rt_prev = prev[1]
@@ -470,6 +472,7 @@ def _sweep_once(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, sums, 
             max_d, sum_abs_r = _max_norm_terms(n_c, pts[8], pts[9], rn, rt, rn_prev, rt_prev)
             _store_max_norm_terms(max_d, sum_abs_r, sums)
         res, stop = _residual(sums, n_c, norm)
+        sum_d = ((sums[0, 0] + sums[1, 0]) + sums[2, 0]) + sums[3, 0]
     else:
         n_g = bounds[1]
         # coupled passed as a constant (see _grain_range); on the disk path omega = 1 as
@@ -497,28 +500,87 @@ def _sweep_once(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, sums, 
         res, stop = _norm_value(sum_d, sum_r, sum_abs_r, max_d, n_c, norm)
     if norm == 2:  # the natural-map residual (cdsim.engine.solver.residual)
         res, stop = _natural_norm(n_c, pts, rn, rt, bodies, walls)
-    return res, stop
+    return res, stop, sum_d
 
 
 @jit.inline
-def _until_converged(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts):
+def _momentum(n_c, beta, pts, rn, rt, keep, p, bodies, walls):
+    """NNCG's step after a sweep: r += beta p (with v += M^-1 H beta p), then
+    p <- beta p + (r_sweep - r_before), r_before = keep (2, n_c)."""
+    c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj = pts[:8]
+    vx, vy, om, inv_mass, inv_inertia = bodies
+    wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass = walls
+    for k in range(n_c):
+        dn = beta * p[0, k]
+        dt = beta * p[1, k]
+        p[0, k] = dn + (rn[k] - keep[0, k])
+        p[1, k] = dt + (rt[k] - keep[1, k])
+        rn[k] += dn
+        rt[k] += dt
+        i = c_i[k]
+        j = c_j[k]
+        nx = c_nx[k]
+        ny = c_ny[k]
+        px = dn * nx - dt * ny
+        py = dn * ny + dt * nx
+        mi = inv_mass[i]
+        vx[i] -= mi * px
+        vy[i] -= mi * py
+        om[i] -= inv_inertia[i] * (dn * c_cni[k] + dt * c_cti[k])
+        if j >= 0:
+            mj = inv_mass[j]
+            vx[j] += mj * px
+            vy[j] += mj * py
+            om[j] += inv_inertia[j] * (dn * c_cnj[k] + dt * c_ctj[k])
+        else:
+            w = -1 - j
+            wm = wall_inv_mass[w]
+            if wm > 0.0:
+                ds = wm * (px * wall_nx[w] + py * wall_ny[w])
+                wall_vx[w] += ds * wall_nx[w]
+                wall_vy[w] += ds * wall_ny[w]
+
+
+@jit.inline
+def _until_converged(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, method):
     """The until-converged loop, written once: sweeps until the norm is below tol or
-    max_iter sweeps; returns (iterations, residual, converged)."""
+    max_iter sweeps; returns (iterations, residual, converged).
+
+    method 0 (nlgs): plain sweeps. method 1 (nncg): the nonsmooth nonlinear conjugate
+    gradient of Silcowitz, Niebe and Erleben (2010, The Visual Computer 26, Algorithm 2)
+    over the sweeps: with g_k = |W (x_k - x_{k-1}^+)|^2 the sweep's change (x^+ the
+    sweep's output), beta = g_k / g_{k-1}; beta > 1 restarts (p = dx); otherwise
+    x += beta p, p <- beta p + dx. The norm is read after the sweep, before the
+    momentum, so the impulses returned are a sweep's (inside the Coulomb cone).
+    """
     tol = opts[0]
     max_iter = opts[1]
     if bounds[7] == 0:
         return 0, 0.0, True
+    n_c = bounds[7]
     sums = np.zeros((4, 8))  # norm terms: part 0, part 1, serial points of thread 0, 1
-    prev = np.empty((2, bounds[7] if opts[2] == 1 else 0))
+    prev = np.empty((2, n_c if opts[2] == 1 else 0))
+    keep = np.empty((2, n_c if method == 1 else 0))
+    p = np.zeros((2, n_c if method == 1 else 0))
+    g_prev = 0.0
     it = 0
     res = 0.0
     while it < max_iter:
         it += 1
-        res, stop = _sweep_once(
+        if method == 1:
+            _keep_impulses(n_c, rn, rt, keep[0], keep[1])
+        res, stop, g = _sweep_once(
             two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, sums, prev
         )
         if stop or res < tol:
             return it, res, True
+        if method == 1:
+            beta = g / g_prev if g_prev > 0.0 else 2.0
+            if beta > 1.0:  # restart: p = dx
+                _momentum(n_c, 0.0, pts, rn, rt, keep, p, bodies, walls)
+            else:
+                _momentum(n_c, beta, pts, rn, rt, keep, p, bodies, walls)
+            g_prev = g
     return it, res, False
 
 
@@ -530,15 +592,15 @@ def nlgs_one_part(bounds, pts, fac, rn, rt, bodies, walls, opts):
 
     Arguments, packed once a step by the caller (module comment): pts (13 arrays,
     (n_c,) per point in sweep order, j = -1 - wall for a wall point), fac
-    (:func:`factors` of pts), rn and rt ((2 n_c,) at least: the impulses in [0, n_c),
-    the rest scratch), bodies ((n_local,) per sweep-local body slot), walls
-    ((n_walls,) each), opts = (tol, max_iter, norm, coupled, grain_friction,
-    wall_friction, relax). On entry (vx, vy, om, wall velocities) must equal
-    v_free + M^-1 H r for the entry impulses (rn, rt); they, rn and rt are updated in
-    place, velocities after every point update (Gauss-Seidel). Returns (iterations,
-    residual, converged): the sweeps stop when the norm (module docstring; norm 0
-    quad, 1 max, 2 natural: :mod:`cdsim.engine.solver.residual`) is below tol, or
-    after max_iter sweeps.
+    (:func:`factors` of pts), rn and rt ((n_c,) or longer), bodies ((n_local,)
+    per sweep-local body slot), walls ((n_walls,) each), opts = (tol, max_iter,
+    norm, coupled, grain_friction, wall_friction, relax, method: 0 nlgs, 1 nncg,
+    :func:`_until_converged`). On
+    entry (vx, vy, om, wall velocities) must equal v_free + M^-1 H r for the entry
+    impulses (rn, rt); they, rn and rt are updated in place, velocities after every
+    point update (Gauss-Seidel). Returns (iterations, residual, converged): the
+    sweeps stop when the norm (module docstring; norm 0 quad, 1 max, 2 natural:
+    :mod:`cdsim.engine.solver.residual`) is below tol, or after max_iter sweeps.
 
     The point updates (:func:`_grain_range`, :func:`_wall_range`) are those of
     the two-part sweep :func:`nlgs`: r <- proj_C(r0 + omega (r* - r0)) with r*
@@ -554,7 +616,9 @@ def nlgs_one_part(bounds, pts, fac, rn, rt, bodies, walls, opts):
     wall_friction: False when every grain-grain / grain-wall point is
     frictionless; their points then take the normal-only update.
     """
-    return _until_converged(False, bounds, pts, fac, rn, rt, bodies, walls, opts)
+    if opts[7] == 1:
+        return _until_converged(False, bounds, pts, fac, rn, rt, bodies, walls, opts, 1)
+    return _until_converged(False, bounds, pts, fac, rn, rt, bodies, walls, opts, 0)
 
 
 @jit.hot
@@ -571,4 +635,6 @@ def nlgs(bounds, pts, fac, rn, rt, bodies, walls, opts):
     a fixed order (:func:`_residual`), so one thread or two give the same
     residual.
     """
-    return _until_converged(True, bounds, pts, fac, rn, rt, bodies, walls, opts)
+    if opts[7] == 1:
+        return _until_converged(True, bounds, pts, fac, rn, rt, bodies, walls, opts, 1)
+    return _until_converged(True, bounds, pts, fac, rn, rt, bodies, walls, opts, 0)

@@ -46,7 +46,7 @@ def _nlgs_worker(p, state, sums, bounds, pts, fac, rn, rt, bodies, walls, opts):
     solves alone with the serial sweeps (same order, same numbers) and
     thread 1 returns at once when it starts.
     """
-    tol, max_iter, norm, coupled, grain_friction, wall_friction, relax = opts
+    tol, max_iter, norm, coupled, grain_friction, wall_friction, relax = opts[:7]
     c_wnn, c_wtt = pts[8], pts[9]
     flags = (coupled, grain_friction, wall_friction, relax, sums)
     # positions in _SEGMENT_ORDER, as int64 whatever the type of p: the serial points of
