@@ -270,24 +270,43 @@ def apgd(P: Problem, r0: np.ndarray, power_iterations: int = 30, safety: float =
         yield work, x
 
 
-def nncg(P: Problem, r0: np.ndarray, omega: float = 1.0):
-    """NNCG (Silcowitz, Niebe and Erleben 2010) over forward NLGS sweeps."""
+def nncg(P: Problem, r0: np.ndarray, omega: float = 1.0, symmetric: bool = False,
+         polak_ribiere: bool = False):  # fmt: skip
+    """NNCG (Silcowitz, Niebe and Erleben 2010) over NLGS sweeps.
+
+    x_{k+1} = PGS(x_k) (symmetric: a forward and a backward pass), g_k = x_k - x_{k+1},
+    beta = |g_k|^2 / |g_{k-1}|^2 (Fletcher-Reeves; polak_ribiere: max(0, g_k.(g_k -
+    g_{k-1})) / |g_{k-1}|^2); beta > 1 restarts (p = 0), else x_{k+1} += beta p and
+    p = beta p - g_k.
+    """
     x = r0.copy()
     work = 0.0
+
+    def pgs(x):
+        nonlocal work
+        P.sweep(x, P.forward, omega)
+        work += 1.0
+        if symmetric:
+            P.sweep(x, P.backward, omega)
+            work += 1.0
+
     x_prev = x.copy()
-    P.sweep(x, P.forward, omega)
-    work += 1.0
+    pgs(x)
     grad = x_prev - x
+    grad_prev = grad
     p = -grad
     g2 = float(grad @ grad)
     yield work, x
     while True:
         x_prev = x.copy()
-        P.sweep(x, P.forward, omega)
-        work += 1.0
+        pgs(x)
         grad = x_prev - x
         g2_new = float(grad @ grad)
-        beta = g2_new / g2 if g2 > 0.0 else 0.0
+        if polak_ribiere:
+            beta = max(0.0, float(grad @ (grad - grad_prev))) / g2 if g2 > 0.0 else 0.0
+        else:
+            beta = g2_new / g2 if g2 > 0.0 else 0.0
+        grad_prev = grad
         if beta > 1.0:
             p = np.zeros_like(x)
         else:
@@ -364,5 +383,145 @@ METHODS = {
     "nlgs-relax1.5": lambda P, r0: nlgs(P, r0, omega=1.5),
     "apgd": lambda P, r0: apgd(P, r0),
     "nncg": lambda P, r0: nncg(P, r0),
+    "nncg-symmetric": lambda P, r0: nncg(P, r0, symmetric=True),
+    "nncg-relax1.3": lambda P, r0: nncg(P, r0, omega=1.3),
     "pgs-sm": lambda P, r0: pgs_sm(P, r0),
 }
+
+
+# --- the Coulomb problem as a sequence of bound-constrained QPs ------------------------
+
+
+def cone_generators(mu: np.ndarray) -> tuple[sp.csr_matrix, np.ndarray]:
+    """(G, point) with r = G lam, lam >= 0 <=> r in the 2D cones.
+
+    A point with mu > 0 has two generators e+- = (1, +-mu) (its cone is polyhedral in
+    2D), lam+- = (r_n +- r_t / mu) / 2; a frictionless point one, (1, 0). point[j] is the
+    point of variable j.
+    """
+    n = mu.size
+    fr = mu > 0.0
+    k_f = np.flatnonzero(fr)
+    k_0 = np.flatnonzero(~fr)
+    nf = k_f.size
+    col_p = np.arange(nf)
+    col_m = nf + np.arange(nf)
+    col_0 = 2 * nf + np.arange(k_0.size)
+    rows = np.concatenate([2 * k_f, 2 * k_f + 1, 2 * k_f, 2 * k_f + 1, 2 * k_0])
+    cols = np.concatenate([col_p, col_p, col_m, col_m, col_0])
+    vals = np.concatenate([np.ones(nf), mu[k_f], np.ones(nf), -mu[k_f], np.ones(k_0.size)])
+    G = sp.csr_matrix((vals, (rows, cols)), shape=(2 * n, 2 * nf + k_0.size))
+    return G, np.concatenate([k_f, k_f, k_0])
+
+
+def _lam_of_r(r: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    fr = mu > 0.0
+    rn, rt = r[0::2], r[1::2]
+    lp = 0.5 * (rn[fr] + rt[fr] / mu[fr])
+    lm = 0.5 * (rn[fr] - rt[fr] / mu[fr])
+    return np.maximum(np.concatenate([lp, lm, rn[~fr]]), 0.0)
+
+
+def mprgp_fp(P: Problem, r0: np.ndarray, inner_drop: float = 0.1, max_inner: int = 200,
+             gamma: float = 1.0, power_iterations: int = 20):  # fmt: skip
+    """Fixed point on the De Saxce shift, each shifted problem a bound-constrained QP by MPRGP.
+
+    For s = mu |u~_t| fixed, the law is the cone complementarity problem of
+    min 1/2 r.W r + (q + s e_n).r over the cones, and with the 2D cones' generators
+    (cone_generators: r = G lam, lam >= 0) a convex QP with simple bounds,
+    min 1/2 lam.A lam + c.lam, A = G^T W G, c = G^T (q + s e_n); bounded below on the
+    hyperstatic packings' self-stress states (c.z = (bias + s).(G z)_n >= 0 there) and with
+    unique velocities. It is solved, Jacobi-scaled (y = diag(A)^1/2 lam, bounds kept), by
+    MPRGP (Dostal and Schoberl 2005, Comput. Optim. Appl. 30: conjugate gradients on the
+    free set, expansion by projected steps of length alpha = 1.9 / ||A||, proportioning
+    when the chopped gradient dominates, Gamma = gamma), until its projected gradient
+    falls by inner_drop or max_inner iterations; then s is updated from the iterate's
+    velocities (the fixed point of Cadoux 2009 / Acary et al. 2011) and MPRGP restarts
+    from its iterate. Work: 1 per product with A (an expansion step takes two) or W.
+    """
+    G, _ = cone_generators(P.mu)
+    A = (G.T @ P.W @ G).tocsr()
+    dA = A.diagonal()
+    dA = np.where(dA > 0.0, dA, 1.0)
+    sc = 1.0 / np.sqrt(dA)
+    As = sp.diags(sc) @ A @ sp.diags(sc)
+    As = As.tocsr()
+    lam_max = _largest_eigenvalue_plain(As, power_iterations)
+    work = float(power_iterations)
+    abar = 1.9 / lam_max
+    y = _lam_of_r(r0, P.mu) / sc
+
+    def r_of(y):
+        return G @ (sc * y)
+
+    while True:
+        r = r_of(y)
+        u = P.W @ r + P.q
+        work += 1.0
+        shift = np.zeros_like(u)
+        shift[0::2] = P.mu * np.abs(u[1::2])
+        c = sc * (G.T @ (P.q + shift))
+        g = As @ y + c
+        work += 1.0
+        free = y > 0.0
+        phi = np.where(free, g, 0.0)
+        beta = np.where(free, 0.0, np.minimum(g, 0.0))
+        gp0 = np.linalg.norm(phi + beta)
+        p = phi.copy()
+        for _ in range(max_inner):
+            free = y > 0.0
+            phi = np.where(free, g, 0.0)
+            beta = np.where(free, 0.0, np.minimum(g, 0.0))
+            gp = np.linalg.norm(phi + beta)
+            if gp <= inner_drop * gp0 or gp == 0.0:
+                break
+            phit = np.where(free, np.minimum(y / abar, phi), 0.0)
+            if beta @ beta <= gamma * gamma * (phit @ phi):
+                Ap = As @ p
+                work += 1.0
+                pAp = p @ Ap
+                if pAp <= 0.0:
+                    p = phi.copy()
+                    continue
+                a_cg = (g @ p) / pAp
+                pos = p > 0.0
+                a_f = np.min(y[pos] / p[pos]) if pos.any() else np.inf
+                if a_cg <= a_f:
+                    y = y - a_cg * p
+                    g = g - a_cg * Ap
+                    free = y > 0.0
+                    phi = np.where(free, g, 0.0)
+                    p = phi - ((phi @ Ap) / pAp) * p
+                else:  # expansion
+                    y = y - a_f * p
+                    g = g - a_f * Ap
+                    free = y > 0.0
+                    phi = np.where(free, g, 0.0)
+                    y = np.maximum(y - abar * phi, 0.0)
+                    g = As @ y + c
+                    work += 1.0
+                    p = np.where(y > 0.0, g, 0.0)
+            else:  # proportioning
+                d = beta
+                Ad = As @ d
+                work += 1.0
+                y = y - ((g @ d) / (d @ Ad)) * d
+                y = np.maximum(y, 0.0)
+                g = g - ((g @ d) / (d @ Ad)) * Ad
+                p = np.where(y > 0.0, g, 0.0)
+            yield work, r_of(y)
+        yield work, r_of(y)
+
+
+def _largest_eigenvalue_plain(A: sp.spmatrix, n_it: int, seed: int = 0) -> float:
+    x = np.random.default_rng(seed).normal(size=A.shape[0])
+    lam = 0.0
+    for _ in range(n_it):
+        x /= np.linalg.norm(x)
+        y = A @ x
+        lam = float(x @ y)
+        x = y
+    return lam * 1.05  # power iteration approaches from below
+
+
+METHODS["mprgp-fp"] = lambda P, r0: mprgp_fp(P, r0)

@@ -5,11 +5,12 @@ runs until its natural-map residual (cdsim.engine.solver.problem.natural_map_res
 is below --floor or its work reaches --max-work sweep-equivalents (lab_methods' accounting:
 an NLGS sweep = 1, a product W x = 1). The residual is measured on a schedule (every
 iteration up to work 50, then every 1 % of the work done), outside the timed work.
-Against a tight solve of the same problem (plain NLGS, --ref-sweeps sweeps from the warm
-start) the table gives, where a method first reaches the residual 1e-5: the error of the
-step's wall forces (|F - F_ref| / |F_ref| over the box walls' components) and of the
-walls' q/p. Velocities are unique where impulses are not (hyperstatic packings): these
-are what a step's outcome is read from.
+Against a tight solve of the same problem (the lower natural-map residual of plain NLGS
+and of NNCG over omega = 1.3 sweeps, each --ref-sweeps of work from the warm start) the
+table gives, where a method stopped: the error of the step's wall forces
+(|F - F_ref| / |F_ref| over the box walls' components) and of the walls' q/p: the
+impulses of a hyperstatic packing are not unique, and these are what a step's outcome
+is read from.
 
     python scripts/solver_lab.py bench-results/problems/p400-r24.h5 --max-work 20000
 """
@@ -81,25 +82,38 @@ def lab(path: str, methods: list[str], max_work: float, floor: float, ref_sweeps
     t0 = time.perf_counter()
     sweeps, quad = lm.nlgs_engine_count(P, p.r0, p.tolerance, p.max_iterations)
     t_count = time.perf_counter() - t0
-    r_ref = p.r0.copy()
+    # the tight reference: the lower residual of ref_sweeps NLGS sweeps and of as much
+    # work of NNCG over omega = 1.3 sweeps (which converges further on these problems)
     t0 = time.perf_counter()
+    r_ref = p.r0.copy()
     for _ in range(ref_sweeps):
         P.sweep(r_ref)
     t_ref = time.perf_counter() - t0
-    res_ref = P.residual(r_ref)
-    ctx = {"file": path, "n_c": p.n_c, "info": info, "engine_sweeps": engine["iterations"],
+    res_nlgs = P.residual(r_ref)
+    gen = lm.nncg(P, p.r0, omega=1.3)
+    work = 0.0
+    while work < ref_sweeps:
+        work, r_cg = next(gen)
+    res_cg = P.residual(r_cg)
+    ref_method = "nlgs"
+    if res_cg < res_nlgs:
+        r_ref, ref_method = r_cg.copy(), "nncg-relax1.3"
+    res_ref = min(res_nlgs, res_cg)
+    ef, eqp = force_errors(p, engine["r"], r_ref)
+    ctx = {"file": path, "engine_force_error": ef, "engine_qp_error": eqp, "n_c": p.n_c,
+           "info": info, "engine_sweeps": engine["iterations"],
            "lab_sweeps": sweeps, "lab_quad": quad, "ref_sweeps": ref_sweeps,
-           "ref_residual": res_ref, "ref_seconds": t_ref, "count_seconds": t_count,
+           "ref_residual": res_ref, "ref_seconds": t_ref, "ref_method": ref_method,
+           "ref_nlgs_residual": res_nlgs, "ref_nncg_residual": res_cg, "count_seconds": t_count,
            "r0_residual": P.residual(p.r0), "engine_residual": P.residual(engine["r"]),
            "ref_q_over_p": p.wall_q_over_p(r_ref)}  # fmt: skip
-    ef, eqp = force_errors(p, engine["r"], r_ref)
-    ctx["engine_force_error"], ctx["engine_qp_error"] = ef, eqp
     if not quiet:
         print(f"{path}: {p.n_c} points; engine {engine['iterations']} sweeps to quad "
               f"{engine['residual']:.3g} (natural map {ctx['engine_residual']:.3g}); lab NLGS "
               f"{sweeps} sweeps to quad {quad:.3g}; warm start natural map "
-              f"{ctx['r0_residual']:.3g}; reference {ref_sweeps} sweeps: {res_ref:.3g} "
-              f"({t_ref:.1f} s)")  # fmt: skip
+              f"{ctx['r0_residual']:.3g}; reference: NLGS {ref_sweeps} sweeps {res_nlgs:.3g}, "
+              f"NNCG(1.3) {res_cg:.3g}; engine's solve against it: wall forces {ef:.2e}, "
+              f"q/p {eqp:+.4f}")  # fmt: skip
     rows = []
     for name in methods:
         out = run_method(P, lm.METHODS[name](P, p.r0), max_work, floor)
