@@ -110,9 +110,12 @@ def figure(df: pd.DataFrame, hist: pd.DataFrame, path: Path, grains: int) -> Non
     if probs.empty:
         return
     fig, axes = plt.subplots(1, len(probs), figsize=(4.2 * len(probs), 3.6), squeeze=False)
+    colours = plt.get_cmap("tab20").colors
     for ax, (_, pr) in zip(axes[0], probs.iterrows()):
-        for m, h in hist[hist["problem"] == pr["problem"]].groupby("method", sort=False):
-            ax.loglog(np.maximum(h["work"], 1), h["residual"], label=m, lw=1)
+        groups = hist[hist["problem"] == pr["problem"]].groupby("method", sort=False)
+        for k, (m, h) in enumerate(groups):
+            ax.loglog(np.maximum(h["work"], 1), h["residual"], label=m, lw=1,
+                      color=colours[2 * k % 20], ls=("-", "--", ":")[k // 10])  # fmt: skip
         ax.axhline(pr["ref_residual"], color="k", ls=":", lw=0.8)
         ax.set_title(f"{pr['shape']} {grains}, {pr['state']} ({pr['points']} points)", fontsize=9)
         ax.set_xlabel("work (sweep-equivalents)")
