@@ -59,7 +59,8 @@ def test_every_method_solves_a_small_problem(problem, lm):
         assert res <= 1e-8, f"{name}: {res:.2e} after work {work}"
         # in the cones at the end (the methods that leave them, NNCG, do so by little)
         rn, rt = r[0::2], r[1::2]
-        assert np.all(rn >= -1e-9 * np.abs(rn).max()), name
+        tol = 1e-9 * np.abs(rn).max()
+        assert np.all(rn >= -tol) and np.all(np.abs(rt) <= problem.mu * rn + tol), name
 
 
 def test_work_accounting(problem, lm):
