@@ -190,3 +190,22 @@ def test_column_at_rest_has_no_residual():
     for _ in range(300):
         simulate.step(model, data)
     assert data.natural_residual < 1e-9
+
+
+@pytest.mark.parametrize("name", ["pentagons", "disks"])
+def test_engine_residual_equals_the_assembled_problems(settled, name):
+    """The engine's kernel (velocities swept in place) against the natural map of the
+    assembled sparse problem u = W r + q (cdsim.engine.solver.problem), same impulses."""
+    from cdsim.engine.solver.problem import natural_map_residual, step_problem
+
+    model, data = settled[name]
+    d = copy.deepcopy(data)
+    prob = step_problem(model, d)
+    simulate.solve(model, d)
+    nc = d.contacts.count
+    r = np.empty(2 * nc)
+    r[0::2] = d.work.solver.rn[:nc]
+    r[1::2] = d.work.solver.rt[:nc]
+    value, per_point = natural_map_residual(prob.W, prob.q, prob.mu, r)
+    assert per_point.size == nc and value > 0.0
+    assert d.natural_residual == pytest.approx(value, rel=1e-6)
