@@ -18,7 +18,7 @@ for bit). The compaction takes a few minutes on a loaded machine.
 BASELINE (the section so named below): the sweep kernels of cdsim/engine/solver/ before the
 point updates were shared (commit c568cf7), copied verbatim (docstrings shortened):
 nlgs_disks (one part, no polygon: what a disk scene ran), nlgs_flat (one part with
-polygons) and nlgs (two parts) with the _sweep_segments, _nlgs_serial and factor_blocks
+polygons) and nlgs (two parts) with the sweep_segments, _nlgs_serial and factor_blocks
 they call; the helpers they call that did not change are imported from cdsim.engine.solver.
 NEW: solver.nlgs_one_part (one part, disks and polygons) and solver.nlgs (two parts).
 
@@ -41,11 +41,11 @@ from bench_engine import build
 from cdsim.engine import jit, simulate, solver
 from cdsim.engine.solver import local_solve, local_solve_factored
 from cdsim.engine.solver.sweeps import (
-    _keep_impulses,
-    _max_norm_terms,
     _norm_value,
-    _residual,
-    _store_max_norm_terms,
+    keep_impulses,
+    max_norm_terms,
+    store_max_norm_terms,
+    sums_residual,
 )
 from cdsim.protocol.stages import StageState, set_box_forces, stage_model, start_stage
 
@@ -72,13 +72,13 @@ def factor_blocks(n_c, c_wnn, c_wtt, c_wnt, c_mu, out_inn, out_int, out_itt, out
 
 
 @jit.hot
-def _sweep_segments(
+def sweep_segments(
     segs, bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn, c_wtt, c_wnt,
     c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia,
     wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass,
     norm, coupled, grain_friction, wall_friction, relax, sums,
 ):  # fmt: skip
-    """Baseline: solver._sweep_segments before the shared point updates, verbatim."""
+    """Baseline: solver.sweep_segments before the shared point updates, verbatim."""
     for seg in segs:
         row = seg // 2 if seg < 6 else 3
         for b in range(4):
@@ -270,18 +270,18 @@ def _nlgs_serial(
     while it < max_iter:
         it += 1
         if norm == 1:
-            _keep_impulses(n_c, rn, rt, rn_prev, rt_prev)
+            keep_impulses(n_c, rn, rt, rn_prev, rt_prev)
         # the serial points (across the cut, on moving walls), then part 0 and part 1
-        _sweep_segments(
+        sweep_segments(
             (4, 5, 6, 0, 1, 2, 3), bounds, c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj, c_wnn,
             c_wtt, c_wnt, c_bias, c_mu, rn, rt, vx, vy, om, inv_mass, inv_inertia, wall_vx,
             wall_vy, wall_nx, wall_ny, wall_inv_mass, norm, coupled, grain_friction, wall_friction,
             relax, sums,
         )  # fmt: skip
         if norm == 1:
-            max_d, sum_abs_r = _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev)
-            _store_max_norm_terms(max_d, sum_abs_r, sums)
-        res, stop = _residual(sums, n_c, norm)
+            max_d, sum_abs_r = max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev)
+            store_max_norm_terms(max_d, sum_abs_r, sums)
+        res, stop = sums_residual(sums, n_c, norm)
         if stop or res < tol:
             return it, res, True
     return it, res, False
@@ -318,7 +318,7 @@ def nlgs_flat(
     it = 0
     res = 0.0
     converged = False
-    # the max norm's terms come from a pass after the sweep (_max_norm_terms)
+    # the max norm's terms come from a pass after the sweep (max_norm_terms)
     rn_prev = np.empty(n_c if norm == 1 else 0)
     rt_prev = np.empty(n_c if norm == 1 else 0)
     m = n_c if coupled else 0
@@ -331,7 +331,7 @@ def nlgs_flat(
         sum_abs_r = 0.0
         max_d = 0.0
         if norm == 1:
-            _keep_impulses(n_c, rn, rt, rn_prev, rt_prev)
+            keep_impulses(n_c, rn, rt, rn_prev, rt_prev)
         for k in range(n_g if grain_friction else 0):
             i = c_i[k]
             j = c_j[k]
@@ -486,7 +486,7 @@ def nlgs_flat(
             r2 = (wnn * rn1) ** 2
             sum_r += r2
         if norm == 1:
-            max_d, sum_abs_r = _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev)
+            max_d, sum_abs_r = max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev)
         res, empty = _norm_value(sum_d, sum_r, sum_abs_r, max_d, n_c, norm)
         if empty or res < tol:
             converged = True
@@ -522,7 +522,7 @@ def nlgs_disks(
         sum_abs_r = 0.0
         max_d = 0.0
         if norm == 1:
-            _keep_impulses(n_c, rn, rt, rn_prev, rt_prev)
+            keep_impulses(n_c, rn, rt, rn_prev, rt_prev)
         for k in range(n_g if grain_friction else 0):
             i = c_i[k]
             j = c_j[k]
@@ -636,7 +636,7 @@ def nlgs_disks(
             sum_d += (wnn * drn) ** 2
             sum_r += (wnn * rn1) ** 2
         if norm == 1:
-            max_d, sum_abs_r = _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev)
+            max_d, sum_abs_r = max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev)
         res, empty = _norm_value(sum_d, sum_r, sum_abs_r, max_d, n_c, norm)
         if empty or res < tol:
             converged = True

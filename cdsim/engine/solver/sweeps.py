@@ -295,7 +295,7 @@ _SEGMENT_ORDER = (4, 5, 6, 0, 1, 2, 3)
 
 
 @jit.hot
-def _sweep_segments(
+def sweep_segments(
     lo, hi, bounds, pts, fac, rn, rt, bodies, walls, coupled, grain_friction, wall_friction,
     relax, sums,
 ):  # fmt: skip
@@ -307,7 +307,7 @@ def _sweep_segments(
     to columns 0 and 1 of row (0, 0, 1, 1, 2, 2, 3)[seg] of sums (rows 0, 1:
     the parts, 2: thread 0's serial points, 3: thread 1's), which this call
     clears first; the max norm's terms (columns 2, 3) come from
-    :func:`_max_norm_terms` after the sweep. All the segments of a call are
+    :func:`max_norm_terms` after the sweep. All the segments of a call are
     swept inside it: one call per sweep and thread phase. lo and hi are int64
     (not literals), so this kernel is compiled once.
     """
@@ -344,7 +344,7 @@ def _sweep_segments(
 
 
 @jit.hot
-def _keep_impulses(n_c, rn, rt, rn_prev, rt_prev):
+def keep_impulses(n_c, rn, rt, rn_prev, rt_prev):
     """rn_prev, rt_prev <- rn, rt (the max norm's reference at the start of a sweep)."""
     for k in range(n_c):
         rn_prev[k] = rn[k]
@@ -352,10 +352,10 @@ def _keep_impulses(n_c, rn, rt, rn_prev, rt_prev):
 
 
 @jit.hot
-def _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev):
+def max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev):
     """(max |W dr|^2, sum |W r|) of a sweep: the max norm's terms.
 
-    A pass after the sweep over each point's change since :func:`_keep_impulses`,
+    A pass after the sweep over each point's change since :func:`keep_impulses`,
     so the point updates carry no `if norm == 1` branch.
     """
     max_d = 0.0
@@ -371,7 +371,7 @@ def _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev):
 
 
 @jit.kernel
-def _store_max_norm_terms(max_d, sum_abs_r, sums):
+def store_max_norm_terms(max_d, sum_abs_r, sums):
     """Put the max norm's terms in row 0 of sums (rows 1-3 get zeros there)."""
     for row in range(1, 4):
         sums[row, 2] = 0.0
@@ -381,7 +381,7 @@ def _store_max_norm_terms(max_d, sum_abs_r, sums):
 
 
 @jit.kernel
-def _residual(sums, n_c, norm):
+def sums_residual(sums, n_c, norm):
     """(residual, stop) of a sweep from the four rows of norm terms, summed in a fixed order.
 
     quad = sqrt(sum |W dr|^2 / sum |W r|^2); max = max |W dr| / mean |W r|.
@@ -395,7 +395,7 @@ def _residual(sums, n_c, norm):
 
 
 @jit.hot
-def _natural_norm(n_c, pts, rn, rt, bodies, walls):
+def natural_norm(n_c, pts, rn, rt, bodies, walls):
     """(residual, stop) of a sweep for norm 2 (natural): the natural-map residual of the
     points' impulses and velocities (:func:`cdsim.engine.solver.residual.natural_terms`);
     stop is always False (a zero residual is below any tolerance)."""
@@ -410,7 +410,7 @@ def _norm_value(sum_d, sum_r, sum_abs_r, max_d, n_c, norm):
     quad (norm 0) = sqrt(sum |W dr|^2 / sum |W r|^2); max (norm 1) =
     max |W dr| / mean |W r| (max_d is max |W dr|^2). stop without a residual
     when every impulse is zero (nothing to converge). Norm 2 (natural) is not a
-    sweep's change: the callers evaluate it with :func:`_natural_norm`.
+    sweep's change: the callers evaluate it with :func:`natural_norm`.
     """
     if sum_r <= 0.0:
         return 0.0, True
@@ -453,8 +453,8 @@ def _sweep_once(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, sums, 
 
     two_parts False: :func:`_one_part_sweep` (segments 0-1 and 5 of
     :func:`cdsim.engine.solver.order.sweep_order` are then [0, n_g) and [n_g, n_c));
-    True: :func:`_sweep_segments` over the serial points, part 0, part 1, with the
-    norm terms summed per part in a fixed order (:func:`_residual`). prev (2, n_c):
+    True: :func:`sweep_segments` over the serial points, part 0, part 1, with the
+    norm terms summed per part in a fixed order (:func:`sums_residual`). prev (2, n_c):
     the max norm's copy of the impulses (norm 1 only).
     """
     norm, coupled, grain_friction, wall_friction, relax = opts[2:7]
@@ -462,16 +462,16 @@ def _sweep_once(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, sums, 
     rn_prev = prev[0]
     rt_prev = prev[1]
     if norm == 1:
-        _keep_impulses(n_c, rn, rt, rn_prev, rt_prev)
+        keep_impulses(n_c, rn, rt, rn_prev, rt_prev)
     if two_parts:
-        _sweep_segments(
+        sweep_segments(
             np.int64(0), np.int64(7), bounds, pts, fac, rn, rt, bodies, walls, coupled,
             grain_friction, wall_friction, relax, sums,
         )  # fmt: skip
         if norm == 1:
-            max_d, sum_abs_r = _max_norm_terms(n_c, pts[8], pts[9], rn, rt, rn_prev, rt_prev)
-            _store_max_norm_terms(max_d, sum_abs_r, sums)
-        res, stop = _residual(sums, n_c, norm)
+            max_d, sum_abs_r = max_norm_terms(n_c, pts[8], pts[9], rn, rt, rn_prev, rt_prev)
+            store_max_norm_terms(max_d, sum_abs_r, sums)
+        res, stop = sums_residual(sums, n_c, norm)
         sum_d = ((sums[0, 0] + sums[1, 0]) + sums[2, 0]) + sums[3, 0]
     else:
         n_g = bounds[1]
@@ -496,10 +496,10 @@ def _sweep_once(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, sums, 
         max_d = 0.0
         sum_abs_r = 0.0
         if norm == 1:
-            max_d, sum_abs_r = _max_norm_terms(n_c, pts[8], pts[9], rn, rt, rn_prev, rt_prev)
+            max_d, sum_abs_r = max_norm_terms(n_c, pts[8], pts[9], rn, rt, rn_prev, rt_prev)
         res, stop = _norm_value(sum_d, sum_r, sum_abs_r, max_d, n_c, norm)
     if norm == 2:  # the natural-map residual (cdsim.engine.solver.residual)
-        res, stop = _natural_norm(n_c, pts, rn, rt, bodies, walls)
+        res, stop = natural_norm(n_c, pts, rn, rt, bodies, walls)
     return res, stop, sum_d
 
 
@@ -568,7 +568,7 @@ def _until_converged(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, m
     while it < max_iter:
         it += 1
         if method == 1:
-            _keep_impulses(n_c, rn, rt, keep[0], keep[1])
+            keep_impulses(n_c, rn, rt, keep[0], keep[1])
         res, stop, g = _sweep_once(
             two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, sums, prev
         )
@@ -632,7 +632,7 @@ def nlgs(bounds, pts, fac, rn, rt, bodies, walls, opts):
     solution, relaxation and friction flags). :func:`nlgs_threads` runs the
     same sweeps with parts 0 and 1 on two threads and gives the same numbers.
     The norm terms are summed per part and per thread's serial points, then in
-    a fixed order (:func:`_residual`), so one thread or two give the same
+    a fixed order (:func:`sums_residual`), so one thread or two give the same
     residual.
     """
     if opts[7] == 1:

@@ -13,13 +13,13 @@ from numba import prange
 
 from cdsim.engine import jit, sync
 from cdsim.engine.solver.sweeps import (
-    _keep_impulses,
-    _max_norm_terms,
-    _natural_norm,
-    _residual,
-    _store_max_norm_terms,
-    _sweep_segments,
+    keep_impulses,
+    max_norm_terms,
+    natural_norm,
     nlgs,
+    store_max_norm_terms,
+    sums_residual,
+    sweep_segments,
 )
 
 _REGISTERED = 16  # sync slots (64 bytes apart): threads started, stop flag
@@ -81,29 +81,29 @@ def _nlgs_worker(p, state, sums, bounds, pts, fac, rn, rt, bodies, walls, opts):
         if p == 0:
             if it > 0:  # end of sweep `it`: the norm
                 if norm == 1:
-                    terms = _max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev)
-                    _store_max_norm_terms(terms[0], terms[1], sums)
+                    terms = max_norm_terms(n_c, c_wnn, c_wtt, rn, rt, rn_prev, rt_prev)
+                    store_max_norm_terms(terms[0], terms[1], sums)
                 if norm == 2:  # thread 1 waits at the barrier: the velocities are still
-                    res, stop = _natural_norm(n_c, pts, rn, rt, bodies, walls)
+                    res, stop = natural_norm(n_c, pts, rn, rt, bodies, walls)
                 else:
-                    res, stop = _residual(sums, n_c, norm)
+                    res, stop = sums_residual(sums, n_c, norm)
                 ok = stop or res < tol
                 if ok or it >= max_iter:
                     sync.atomic_add(state, _STOP, 1)
             if sync.atomic_load(state, _STOP) == 0:  # sweep it + 1 starts: the serial points
                 it += 1
                 if norm == 1:  # thread 1 waits at the barrier: nothing moves
-                    _keep_impulses(n_c, rn, rt, rn_prev, rt_prev)
-                _sweep_segments(zero, two, bounds, pts, fac, rn, rt, bodies, walls, *flags)
+                    keep_impulses(n_c, rn, rt, rn_prev, rt_prev)
+                sweep_segments(zero, two, bounds, pts, fac, rn, rt, bodies, walls, *flags)
         gen = sync.barrier(state, gen)
         if sync.atomic_load(state, _STOP) > 0:
             return it, res, ok
         if moving_1:  # part 1's points on moving walls, on the core that holds part 1
             if p == 1:
-                _sweep_segments(two, two + 1, bounds, pts, fac, rn, rt, bodies, walls, *flags)
+                sweep_segments(two, two + 1, bounds, pts, fac, rn, rt, bodies, walls, *flags)
             gen = sync.barrier(state, gen)
         # this thread's part
-        _sweep_segments(mine, mine + 2, bounds, pts, fac, rn, rt, bodies, walls, *flags)
+        sweep_segments(mine, mine + 2, bounds, pts, fac, rn, rt, bodies, walls, *flags)
         gen = sync.barrier(state, gen)
 
 
