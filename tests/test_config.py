@@ -295,6 +295,8 @@ def test_frozen_tuples_and_hash(tmp_path: Path) -> None:
     del canon["text"], canon["source"], canon["initial"]  # initial: None, added later
     del canon["solver"]["gap_recovery_time"], canon["solver"]["gap_recovery"]
     del canon["solver"]["gap_recovery_slop"], canon["solver"]["parallel_tolerance"]
+    del canon["solver"]["warm_start"], canon["solver"]["open_gap_term"]
+    del canon["solver"]["edge_edge_points"]
     # a stage as every run file's hash has seen it: all stage keys, None where its kind
     # has none (relaxation_time at its default), stress_control_from left out at None
     canon["stages"] = [
@@ -318,6 +320,14 @@ def test_frozen_tuples_and_hash(tmp_path: Path) -> None:
     assert early.stages[0].stress_control_from == 0.1
     assert config_hash(same) == config_hash(sample) != config_hash(early)
     assert config_hash(two) != digest
+    # the scatter benchmark's switches: at their defaults (given or not) the hash of a
+    # config without them, any other value another config
+    for key, neutral, other in (("warm_start", True, False), ("open_gap_term", True, False),
+                                ("edge_edge_points", 2, 1)):  # fmt: skip
+        given = parse_config(_mutated("bodies", f"solver.{key}", neutral))
+        changed = parse_config(_mutated("bodies", f"solver.{key}", other))
+        assert getattr(config.solver, key) == neutral and getattr(changed.solver, key) == other
+        assert config_hash(given) == digest != config_hash(changed)
     slop = parse_config(_mutated("bodies", "solver.gap_recovery_slop", 1e-4))
     assert config.solver.gap_recovery_slop == 0.0 and slop.solver.gap_recovery_slop == 1e-4
     assert config_hash(slop) != digest
@@ -526,6 +536,10 @@ BAD = [
      ["position", "velocity", "'impulse'"]),
     ("sample", "solver.gap_recovery_slop", -1e-4, "solver.gap_recovery_slop",
      ["must be a number >= 0", "got -0.0001"]),
+    ("sample", "solver.warm_start", 1, "solver.warm_start", ["true or false", "got 1"]),
+    ("sample", "solver.open_gap_term", "no", "solver.open_gap_term", ["true or false"]),
+    ("sample", "solver.edge_edge_points", 3, "solver.edge_edge_points",
+     ["must be an integer", "got 3"]),
     ("sample", "solver.parallel_tolerance", 0, "solver.parallel_tolerance",
      ["must be a number in (0, 0.1]", "got 0"]),
     ("sample", "solver.parallel_tolerance", 0.2, "solver.parallel_tolerance",

@@ -92,6 +92,18 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
                                  swept by two threads at once (another
                                  sweep order than 1, so other numbers;
                                  the same with one core or two)
+      warm_start                 true | false: each solve starts from    true
+                                 the previous step's impulses matched by
+                                 contact key; false: from zero impulses
+      open_gap_term              true | false: a point with an open      true
+                                 predicted gap g_m > 0 enters the law as
+                                 u_n + g_m / (theta h) >= 0; false:
+                                 Moreau's law alone (no impulse at an
+                                 open point, u_n >= 0 where g_m <= 0)
+      edge_edge_points           2 | 1: points of an edge-to-edge        2
+                                 polygon pair: its overlap's two ends,
+                                 or one at the overlap's centre (the
+                                 centre's gap; it carries no moment)
     stages                       non-empty list; each has name (unique, R),
                                  kind (R) and every (integer >= 1, overrides
                                  output.every for the stage; -)
@@ -180,6 +192,9 @@ DEFAULT_GAP_RECOVERY = (
 )
 DEFAULT_GAP_RECOVERY_SLOP = 0.0  # m: penetration the projection leaves alone
 DEFAULT_THREADS = 1  # threads of the NLGS sweep (1 or 2; 2 sweeps in two parts)
+DEFAULT_WARM_START = True  # NLGS starts from the previous step's matched impulses
+DEFAULT_OPEN_GAP_TERM = True  # open predicted gaps enter the law as u_n + g/(theta h) >= 0
+DEFAULT_EDGE_EDGE_POINTS = 2  # an edge-to-edge polygon pair: its overlap's two ends
 DEFAULT_ISOTROPIC_MAX_DURATION = 20.0  # s
 DEFAULT_RELAXATION_TIME = 0.01  # s, isotropic phase 0: grain velocities toward the homothetic field
 DEFAULT_STRESS_CONTROL_FROM = 0.9  # x confining_stress on both moving walls: phase 1 begins
@@ -297,6 +312,9 @@ class SolverSpec:
     gap_recovery: str = DEFAULT_GAP_RECOVERY  # "position" | "velocity"
     gap_recovery_slop: float = DEFAULT_GAP_RECOVERY_SLOP  # m; position only
     threads: int = DEFAULT_THREADS  # 1 | 2: one sweep order, or two parts on two threads
+    warm_start: bool = DEFAULT_WARM_START  # False: every solve from zero impulses
+    open_gap_term: bool = DEFAULT_OPEN_GAP_TERM  # False: Moreau's law alone (g_m <= 0 only)
+    edge_edge_points: int = DEFAULT_EDGE_EDGE_POINTS  # 2 | 1: one point at the overlap's centre
 
 
 @dataclass(frozen=True)
@@ -932,6 +950,9 @@ def _parse_solver(top: _Section) -> SolverSpec:
         gap_recovery=s.get("gap_recovery", _choice(GAP_RECOVERY_METHODS), DEFAULT_GAP_RECOVERY),
         gap_recovery_slop=s.get("gap_recovery_slop", _NON_NEGATIVE, DEFAULT_GAP_RECOVERY_SLOP),
         threads=s.get("threads", _integer(1, 2), DEFAULT_THREADS),
+        warm_start=s.get("warm_start", _BOOL, DEFAULT_WARM_START),
+        open_gap_term=s.get("open_gap_term", _BOOL, DEFAULT_OPEN_GAP_TERM),
+        edge_edge_points=s.get("edge_edge_points", _integer(1, 2), DEFAULT_EDGE_EDGE_POINTS),
     )
     if spec.gap_recovery_slop > 0.0 and spec.gap_recovery != "position":
         raise ConfigError(
@@ -1299,6 +1320,9 @@ NEUTRAL_ADDITIONS = {
     ("solver", "gap_recovery"): DEFAULT_GAP_RECOVERY,
     ("solver", "gap_recovery_slop"): 0.0,
     ("solver", "parallel_tolerance"): DEFAULT_PARALLEL_TOLERANCE,
+    ("solver", "warm_start"): DEFAULT_WARM_START,
+    ("solver", "open_gap_term"): DEFAULT_OPEN_GAP_TERM,
+    ("solver", "edge_edge_points"): DEFAULT_EDGE_EDGE_POINTS,
 }
 # Stage keys added later, with the value every run file written before them had: an
 # isotropic stage switched to stress control at 0.9 sigma0; other kinds have none (None).

@@ -630,6 +630,59 @@ def polygon_polygon_framed(
 
 
 @jit.kernel
+def edge_edge_centres(
+    start, stop, out_i, out_j, out_kind, out_slot, out_fa, out_fb, out_x, out_y, out_nx,
+    out_ny, out_gap,
+):  # fmt: skip
+    """Each edge-to-edge pair of rows [start, stop) as one point at its overlap's centre.
+
+    The two points of a pair (slots 0 and 1, consecutive, as :func:`polygon_polygon_framed`
+    writes them) become one, slot 0 with slot 0's features (its contact key), at their
+    midpoint with the mean of their gaps (the gap at the overlap's centre along the
+    common normal: the ends' gaps are linear along the face); other rows are kept as
+    they are, in order. Returns the new end of the rows (solver.edge_edge_points 1).
+    One point carries the pair's resultant but no moment about its centre: the
+    face-to-face pair then rolls as freely as a vertex on a face.
+    """
+    w = start
+    r = start
+    while r < stop:
+        if out_kind[r] == KIND_EDGE_EDGE and out_slot[r] == 0 and r + 1 < stop:
+            x = 0.5 * (out_x[r] + out_x[r + 1])
+            y = 0.5 * (out_y[r] + out_y[r + 1])
+            g = 0.5 * (out_gap[r] + out_gap[r + 1])
+            out_i[w] = out_i[r]
+            out_j[w] = out_j[r]
+            out_kind[w] = KIND_EDGE_EDGE
+            out_slot[w] = 0
+            out_fa[w] = out_fa[r]
+            out_fb[w] = out_fb[r]
+            out_x[w] = x
+            out_y[w] = y
+            out_nx[w] = out_nx[r]
+            out_ny[w] = out_ny[r]
+            out_gap[w] = g
+            w += 1
+            r += 2
+            continue
+        if w != r:
+            out_i[w] = out_i[r]
+            out_j[w] = out_j[r]
+            out_kind[w] = out_kind[r]
+            out_slot[w] = out_slot[r]
+            out_fa[w] = out_fa[r]
+            out_fb[w] = out_fb[r]
+            out_x[w] = out_x[r]
+            out_y[w] = out_y[r]
+            out_nx[w] = out_nx[r]
+            out_ny[w] = out_ny[r]
+            out_gap[w] = out_gap[r]
+        w += 1
+        r += 1
+    return w
+
+
+@jit.kernel
 def polygon_wall(
     body_index, n_idx, body_x, body_y, body_angle, body_radius, body_sides,
     wall_px, wall_py, wall_nx, wall_ny, n_walls, alert,

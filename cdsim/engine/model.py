@@ -73,6 +73,9 @@ class Model:
     gap_recovery: str  # "position": cdsim.engine.projection; "velocity": bias in the law
     gap_recovery_slop: float  # m: penetration the projection leaves alone
     threads: int  # NLGS: 1 one part (solver.nlgs_one_part); 2 two parts on two threads
+    warm_start: bool  # NLGS from the previous step's matched impulses; False: from zero
+    open_gap_term: bool  # open gaps in the law as u_n + g/(theta h) >= 0; False: Moreau's alone
+    edge_edge_points: int  # 2: an edge-to-edge pair's two ends; 1: one point at its centre
 
     @property
     def has_polygons(self) -> bool:
@@ -190,6 +193,9 @@ class SolverSettings(Protocol):
     gap_recovery_time: float
     gap_recovery: str
     gap_recovery_slop: float
+    warm_start: bool
+    open_gap_term: bool
+    edge_edge_points: int
 
 
 class FrictionSettings(Protocol):
@@ -280,6 +286,9 @@ def make_model(
         gap_recovery=GAP_RECOVERY_METHODS[GAP_RECOVERY_METHODS.index(solver.gap_recovery)],
         gap_recovery_slop=float(solver.gap_recovery_slop),
         threads=int(solver.threads),
+        warm_start=bool(solver.warm_start),
+        open_gap_term=bool(solver.open_gap_term),
+        edge_edge_points=int(solver.edge_edge_points),
     )
 
 

@@ -8,7 +8,8 @@ Contract: :func:`step` advances ``data`` by ``model.dt`` in place:
 3. :func:`detect`: Verlet candidate lists refreshed when needed, narrow phase
    on x_m (disk kernels only for disks, polygon kernels only for polygons);
 4. solve: prepare, warm start from the previous step's impulses matched by
-   contact key, NLGS (:mod:`cdsim.engine.solver`), store impulses;
+   contact key (zero impulses with solver.warm_start false), NLGS
+   (:mod:`cdsim.engine.solver`), store impulses;
 5. :func:`integrate`: x+ = x_m + theta h v+;
 6. :func:`project_positions` (only with solver.gap_recovery_time T > 0 and
    gap_recovery "position"): the penetrations left by the solve shrink by
@@ -161,12 +162,15 @@ def _narrow_phase(model: Model, data: Data, buf: ContactBuffer, alert: float) ->
         cp.polygon_frames(idx, idx.size, data.body_x, data.body_y, data.body_angle,
                           model.body_radius, model.body_sides, f[0], f[1], f[2], f[3])  # fmt: skip
         p = data.work.pairs_pp
+        start = c
         c = cp.polygon_polygon_framed(
             p[0], p[1], p.shape[1], data.body_x, data.body_y, model.body_radius,
             model.body_sides, f[0], f[1], f[2], f[3], alert, model.parallel_tolerance, *out, c,
         )  # fmt: skip
         if c < 0:
             return c
+        if model.edge_edge_points == 1:  # each edge-to-edge pair: one point at its centre
+            c = cp.edge_edge_centres(start, c, *out)
         if model.has_disks:
             p = data.work.pairs_pd
             c = cp.polygon_disk(
@@ -281,7 +285,8 @@ def prepare(model: Model, data: Data) -> None:
         data.body_x, data.body_y, model.body_inv_mass, model.body_inv_inertia,
         model.wall_nx, model.wall_ny, model.wall_inv_mass, model.friction_grain_grain,
         model.friction_grain_wall,
-        1.0 / (model.theta * model.dt), _recovery_scale(model), work.local,
+        1.0 / (model.theta * model.dt) if model.open_gap_term else 0.0, _recovery_scale(model),
+        work.local,
         not model.has_polygons,
         work.i, work.j, work.nx, work.ny, work.cni, work.cti, work.cnj, work.ctj, work.wnn,
         work.wtt, work.wnt, work.bias, work.mu,
@@ -416,8 +421,12 @@ def solve(model: Model, data: Data) -> None:
     prev = np.argsort(data.contact_key, kind="stable")
     new_key = key[order]
     rank = np.argsort(new_key, kind="stable")
-    solver.warm_start(new_key, nc, rank, data.contact_key[prev], data.contact_rn[prev],
-                      data.contact_rt[prev], work.rn, work.rt)  # fmt: skip
+    if model.warm_start:
+        solver.warm_start(new_key, nc, rank, data.contact_key[prev], data.contact_rn[prev],
+                          data.contact_rt[prev], work.rn, work.rt)  # fmt: skip
+    else:  # solver.warm_start false: every solve from zero impulses
+        work.rn[:nc] = 0.0
+        work.rt[:nc] = 0.0
     if _projects(model):  # the projection's pseudo-impulses, warm started the same way
         _ensure_projection(model, work, nc)
         old = data.contact_rp if data.contact_rp.size == prev.size else np.zeros(prev.size)

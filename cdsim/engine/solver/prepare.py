@@ -9,6 +9,10 @@ from __future__ import annotations
 
 from cdsim.engine import jit
 
+# the bias of an open point under Moreau's law alone (gap_scale 0): so large that b_n >= 0 in
+# every local solve, whatever the velocities, so the point carries no impulse
+OPEN_POINT_BIAS = 1.0e30
+
 
 @jit.kernel
 def prepare(
@@ -23,8 +27,11 @@ def prepare(
 
     Output slot q holds point order[q] (the sweep order, hot data apart from
     the detection buffer). gap_scale = 1/(theta h): out_bias = g_m * gap_scale for an
-    open predicted gap g_m > 0; recovery_scale = 1/(theta T) (0: off) for a predicted
-    penetration: out_bias = g_m * recovery_scale (see the module docstring).
+    open predicted gap g_m > 0 (the point may close it and no more within the step);
+    gap_scale 0 is Moreau's law alone (solver.open_gap_term false): an open point gets
+    OPEN_POINT_BIAS and carries no impulse, u_n >= 0 holds where g_m <= 0;
+    recovery_scale = 1/(theta T) (0: off) for a predicted penetration:
+    out_bias = g_m * recovery_scale (see the module docstring).
     out_i/out_j are sweep-local body numbers local[i] (:func:`local_numbering`);
     a wall stays j = -1 - wall. disks (no polygon in the scene): every point
     lies on the line through the disk centres (or through the centre, normal
@@ -84,7 +91,10 @@ def prepare(
         out_wtt[q] = wtt
         out_wnt[q] = 0.0 if disks else wnt
         g = c_gap[k]
-        out_bias[q] = g * gap_scale if g > 0.0 else g * recovery_scale
+        if g > 0.0:
+            out_bias[q] = g * gap_scale if gap_scale > 0.0 else OPEN_POINT_BIAS
+        else:
+            out_bias[q] = g * recovery_scale
 
 
 @jit.kernel
