@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint test-pythons quick shape-study front reproduce reproduce-pentagons reproduce-disks bench bench-accuracy bench-compaction bench-skip bench-threads stress stress-io clean
+.PHONY: install demo test lint test-pythons quick shape-study front scatter reproduce reproduce-pentagons reproduce-disks bench bench-accuracy bench-compaction bench-skip bench-threads stress stress-io clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -92,6 +92,18 @@ front: $(STAMP)
 	$(BIN)/cdsim sweep configs/sweeps/front-disks-more.yaml --analyze --eq-from 0.2
 	$(BIN)/python scripts/front.py runs/sweeps/front-pentagons+runs/sweeps/front-pentagons-more \
 		runs/sweeps/front-disks+runs/sweeps/front-disks-more --figure docs/images/front.png
+
+## make scatter: why twins of one packing scatter, one engine choice switched per setting
+## (BENCHMARKS.md, "Why twins scatter"); resumable: run it again to continue
+SCATTER_SWEEPS := scatter-pentagons scatter-pentagons-switches scatter-disks
+scatter: $(STAMP)
+	@mkdir -p runs/scatter
+	for s in pentagons disks; do f=runs/scatter/compacted-$$s.h5; \
+		if [ -f $$f ]; then r=--resume; else r=; fi; \
+		$(BIN)/cdsim run configs/sweeps/bases/$$s-compaction.yaml -o $$f $$r --quiet || exit 1; done
+	for s in $(SCATTER_SWEEPS); do $(BIN)/cdsim sweep configs/sweeps/$$s.yaml --workers 1 --analyze --eq-from 0.2 || exit 1; done
+	$(BIN)/python scripts/scatter.py runs/sweeps/scatter-pentagons+runs/sweeps/scatter-pentagons-switches \
+		runs/sweeps/scatter-disks --markdown --members-out docs/data/scatter/members.csv
 
 bench: $(STAMP)
 	$(BIN)/python scripts/bench_engine.py
