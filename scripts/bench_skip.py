@@ -128,6 +128,7 @@ def main() -> None:
         t_build.append(time.perf_counter() - t0)
         simulate.prepare(model, d)
         simulate.free_velocity(model, d)
+        simulate.warm_start(model, d)
         simulate.solve(model, d)
         simulate.integrate(model, d)
     rows.append(("detection with Verlet lists (ms/step)", 1e3 * statistics.median(t_reuse),

@@ -7,8 +7,10 @@ Contract: :func:`step` advances ``data`` by ``model.dt`` in place:
 2. :func:`predict`: x_m = x + (1 - theta) h v (bodies and walls);
 3. :func:`detect`: Verlet candidate lists refreshed when needed, narrow phase
    on x_m (disk kernels only for disks, polygon kernels only for polygons);
-4. solve: prepare, warm start from the previous step's impulses matched by
-   contact key, NLGS (:mod:`cdsim.engine.solver`), store impulses;
+4. :func:`prepare`, :func:`warm_start`, :func:`solve`: arms and Delassus
+   blocks, the previous step's impulses matched by contact key (zero with
+   solver.warm_start false), the sweeps (:mod:`cdsim.engine.solver`), the
+   impulses stored;
 5. :func:`integrate`: x+ = x_m + theta h v+;
 6. :func:`project_positions` (only with solver.gap_recovery_time T > 0 and
    gap_recovery "position"): the penetrations left by the solve shrink by
@@ -164,12 +166,15 @@ def _narrow_phase(model: Model, data: Data, buf: ContactBuffer, alert: float) ->
         cp.polygon_frames(idx, idx.size, data.body_x, data.body_y, data.body_angle,
                           model.body_radius, model.body_sides, f[0], f[1], f[2], f[3])  # fmt: skip
         p = data.work.pairs_pp
+        start = c
         c = cp.polygon_polygon_framed(
             p[0], p[1], p.shape[1], data.body_x, data.body_y, model.body_radius,
             model.body_sides, f[0], f[1], f[2], f[3], alert, model.parallel_tolerance, *out, c,
         )  # fmt: skip
         if c < 0:
             return c
+        if model.edge_edge_points == 1:  # each edge-to-edge pair: one point at its centre
+            c = cp.edge_edge_centres(start, c, *out)
         if model.has_disks:
             p = data.work.pairs_pd
             c = cp.polygon_disk(
@@ -245,6 +250,7 @@ class _Work:
         # project_positions: displacements per body / wall, pseudo-impulses and gaps per point
         self.proj_dx = self.proj_dy = self.proj_da = self.proj_ds = np.zeros(0)
         self.proj_p = self.proj_gap = np.zeros(0)
+        self.key = np.zeros(0, np.int64)  # contact keys of the points, detection order
 
     def ensure(self, n: int) -> None:
         if n > self.capacity:
@@ -286,7 +292,8 @@ def prepare(model: Model, data: Data) -> None:
         data.body_x, data.body_y, model.body_inv_mass, model.body_inv_inertia,
         model.wall_nx, model.wall_ny, model.wall_inv_mass, model.friction_grain_grain,
         model.friction_grain_wall,
-        1.0 / (model.theta * model.dt), _recovery_scale(model), work.local,
+        1.0 / (model.theta * model.dt) if model.open_gap_term else 0.0, _recovery_scale(model),
+        work.local,
         not model.has_polygons,
         work.i, work.j, work.nx, work.ny, work.cni, work.cti, work.cnj, work.ctj, work.wnn,
         work.wtt, work.wnt, work.bias, work.mu,
@@ -432,24 +439,49 @@ def solve_options(model: Model, **change: float | int | bool) -> tuple:
     return tuple(o.values())
 
 
-def solve(model: Model, data: Data) -> None:
-    """Warm start, NLGS and store the impulses (in detection order) of the prepared points."""
+def warm_start(model: Model, data: Data) -> None:
+    """The prepared points' starting impulses, in sweep order (``work.rn``, ``work.rt``).
+
+    The previous step's impulses matched by contact key (:func:`solver.warm_start`;
+    zero for a new point, and for every point with solver.warm_start false), and the
+    position projection's pseudo-impulses the same way; ``work.key`` the points' keys
+    in detection order. Velocities are not touched: :func:`solve` applies the impulses.
+    """
     buf = data.contacts
     nc = buf.count
     work = data.work.solver
     key = contact_keys(buf.i[:nc], buf.j[:nc], buf.fa[:nc], buf.fb[:nc], model.n_walls,
                        model.n_bodies)  # fmt: skip
+    work.key = key
     order = work.order[:nc]
     prev = np.argsort(data.contact_key, kind="stable")
     new_key = key[order]
     rank = np.argsort(new_key, kind="stable")
-    solver.warm_start(new_key, nc, rank, data.contact_key[prev], data.contact_rn[prev],
-                      data.contact_rt[prev], work.rn, work.rt)  # fmt: skip
+    if model.warm_start:
+        solver.warm_start(new_key, nc, rank, data.contact_key[prev], data.contact_rn[prev],
+                          data.contact_rt[prev], work.rn, work.rt)  # fmt: skip
+    else:  # solver.warm_start false: every solve from zero impulses
+        work.rn[:nc] = 0.0
+        work.rt[:nc] = 0.0
     if _projects(model):  # the projection's pseudo-impulses, warm started the same way
         _ensure_projection(model, work, nc)
         old = data.contact_rp if data.contact_rp.size == prev.size else np.zeros(prev.size)
         solver.warm_start(new_key, nc, rank, data.contact_key[prev], old[prev], old[prev],
                           work.proj_p, work.proj_gap)  # fmt: skip
+
+
+def solve(model: Model, data: Data) -> None:
+    """The warm-started impulses' velocities, the sweeps, and the impulses stored.
+
+    v += M^-1 H r0 (:func:`solver.apply_impulses`, r0 from :func:`warm_start`), then
+    solver.method's sweeps until solver.norm is below the tolerance or the cap, the
+    natural-map residual of the result, and the impulses stored in detection order.
+    """
+    buf = data.contacts
+    nc = buf.count
+    work = data.work.solver
+    key = work.key
+    order = work.order[:nc]
     args_v = _gather_bodies(model, data, work)
     args_w = (data.wall_vx, data.wall_vy, model.wall_nx, model.wall_ny, model.wall_inv_mass)
     pts = work.pts
@@ -505,6 +537,7 @@ def step(model: Model, data: Data) -> None:
     detect(model, data)
     prepare(model, data)
     free_velocity(model, data)
+    warm_start(model, data)
     solve(model, data)
     integrate(model, data)
     project_positions(model, data)
@@ -516,7 +549,7 @@ def step(model: Model, data: Data) -> None:
 # step()'s calls, in its order: what a profiler runs one by one to time each stage
 # (scripts/bench_fullsize.py --stages); tests/test_simulate.py checks that running them
 # in turn is step().
-STAGES = ("predict", "detect", "prepare", "free_velocity", "solve", "integrate",
+STAGES = ("predict", "detect", "prepare", "free_velocity", "warm_start", "solve", "integrate",
           "project_positions", "enforce_wall_modes")  # fmt: skip
 
 

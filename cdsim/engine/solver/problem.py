@@ -2,7 +2,7 @@
 
 Contract: :func:`build_problem` reads a model and a data state that has gone through
 the first stages of :func:`cdsim.engine.simulate.step` (predict, detect, prepare,
-free_velocity; :func:`step_problem` runs them) and returns a :class:`StepProblem`, the
+free_velocity, warm_start; :func:`step_problem` runs them) and returns a :class:`StepProblem`, the
 problem :func:`cdsim.engine.simulate.solve` solves next, written out:
 
     u~ = W r + q,   W = H^T M^-1 H  (2 n_c x 2 n_c),   q = H^T v_free + (b, 0)
@@ -20,9 +20,9 @@ n, a_j x n at j's; column 2k + 1 (tangent t = (-n_y, n_x)) the same with t; a wa
 point's wall row carries n.n_w and t.n_w. M^-1 = diag(1/m, 1/m, 1/I per body, 1/M_w).
 q is the relative velocity of the free velocities (walls at their own velocity) plus
 the gap term; so the velocity at impulses r is u~ = W r + q exactly as the sweeps see it.
-The warm start r0 is the impulses :func:`cdsim.engine.solver.warm_start` gives (the
-previous step's, matched by contact key), computed with the public solver functions as
-:func:`cdsim.engine.simulate.solve` does; ``data`` is not changed.
+The warm start r0 is the impulses :func:`cdsim.engine.simulate.warm_start` left in the
+solver's work arrays (the previous step's, matched by contact key), which
+:func:`cdsim.engine.simulate.solve` starts from; ``data`` is not changed.
 
 :func:`natural_map_residual` is the error measure of FCLIB and Siconos on such a problem.
 """
@@ -34,8 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from cdsim.engine import simulate, solver
-from cdsim.engine.contacts import contact_keys
+from cdsim.engine import simulate
 from cdsim.engine.model import Data, Model
 
 POINT_GRAIN = 0  # a point between two grains
@@ -98,7 +97,7 @@ class StepProblem:
 
 def step_problem(model: Model, data: Data) -> StepProblem:
     """Run the stages of :func:`cdsim.engine.simulate.step` before the solve on data
-    (predict, detect, prepare, free_velocity) and return the step's problem.
+    (predict, detect, prepare, free_velocity, warm_start) and return the step's problem.
 
     data is then ready for :func:`cdsim.engine.simulate.solve`, which solves this problem.
     """
@@ -106,25 +105,8 @@ def step_problem(model: Model, data: Data) -> StepProblem:
     simulate.detect(model, data)
     simulate.prepare(model, data)
     simulate.free_velocity(model, data)
+    simulate.warm_start(model, data)
     return build_problem(model, data)
-
-
-def _warm_start(model: Model, data: Data) -> tuple[np.ndarray, np.ndarray]:
-    """(rn, rt) in sweep order: :func:`cdsim.engine.simulate.solve`'s warm start."""
-    buf = data.contacts
-    nc = buf.count
-    work = data.work.solver
-    key = contact_keys(buf.i[:nc], buf.j[:nc], buf.fa[:nc], buf.fb[:nc], model.n_walls,
-                       model.n_bodies)  # fmt: skip
-    order = work.order[:nc]
-    prev = np.argsort(data.contact_key, kind="stable")
-    new_key = key[order]
-    rank = np.argsort(new_key, kind="stable")
-    rn = np.zeros(nc)
-    rt = np.zeros(nc)
-    solver.warm_start(new_key, nc, rank, data.contact_key[prev], data.contact_rn[prev],
-                      data.contact_rt[prev], rn, rt)  # fmt: skip
-    return rn, rt
 
 
 def build_problem(model: Model, data: Data) -> StepProblem:
@@ -191,9 +173,8 @@ def build_problem(model: Model, data: Data) -> StepProblem:
         q[kn[on_wall]] += nx[on_wall] * wvx + ny[on_wall] * wvy
         q[kt[on_wall]] += tx[on_wall] * wvx + ty[on_wall] * wvy
     q[kn] += work.bias[:nc]
-    rn, rt = _warm_start(model, data)
-    r0 = np.empty(2 * nc)
-    r0[0::2], r0[1::2] = rn, rt
+    r0 = np.empty(2 * nc)  # simulate.warm_start's impulses, which solve starts from
+    r0[0::2], r0[1::2] = work.rn[:nc], work.rt[:nc]
     if model.n_walls == 4:
         from cdsim.protocol.stages import box_dimensions
 
