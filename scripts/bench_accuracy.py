@@ -54,7 +54,7 @@ Noise floor: the pooled mean of each error over ``check`` (the reference's own
 error) and the twins (chaos). A granular sample this small is chaotic: any
 perturbation, however small, makes the stick-slip events of q/p happen at other
 strains, so an error below the floor says nothing about the setting. Recommended
-(the issue's rule): the cheapest sweep variant whose residual-state q/p error is
+(BENCHMARKS.md's rule): the cheapest sweep variant whose residual-state q/p error is
 below ``QP_TARGET`` = 0.005, flagged as unresolved when the floor is above the
 target. ``indistinguishable``: every RMS error within ``FLOOR_FACTOR`` x the floor
 and the penetration within ``FLOOR_FACTOR`` x the reference's.

@@ -9,8 +9,8 @@ the run's own shear records: RMS over the whole shear and the residual-state
 error |mean - mean_run| over the last third of the eq range (bench_accuracy's
 definitions). The twin differs from the run by a perturbation far below any
 physical or numerical tolerance, so its distance to the run is the floor below
-which no setting's error can be resolved at this size (issue 6's 0.005
-criterion).
+which no setting's error can be resolved at this size (bench_accuracy.py's
+0.005 target).
 
     python scripts/twin_shear.py configs/disks.yaml runs/disks.h5            # ~ the shear's time
     python scripts/twin_shear.py configs/disks.yaml runs/disks.h5 --eps 1e-8 --seed 2

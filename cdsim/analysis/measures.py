@@ -121,7 +121,7 @@ removed with its contacts, and again until none is left; z_nr = 2 Nc' / N'
 over the remaining grains. ``share_edge_edge`` and ``share_vertex_edge`` are the
 shares of each kind among force-carrying polygon-polygon contacts.
 
-Diagnostics (issue 16): per-kind anisotropies and convention variants.
+Diagnostics: per-kind anisotropies and convention variants (docs/shape-study.md).
 :func:`diagnostics` adds, for the question "does a convention decide the
 pentagons' fabric anisotropy?", the following; each is computed on the
 record's contacts exactly like a, an, at above unless said otherwise.
@@ -786,7 +786,7 @@ def diagnostics(
     nbins: int = NBINS,
     fmin: float = 0.0,
 ) -> dict[str, float]:
-    """Per-kind anisotropies and the convention variants of a, an, at (issue 16).
+    """Per-kind anisotropies and the convention variants of a, an, at (docs/shape-study.md).
 
     ``rows``: the record's contact rows (points) as arrays j, nx, ny, fn, ft,
     row_multi (M,); ``merged``: :func:`_merged_arrays` of them, arrays j, kind,
