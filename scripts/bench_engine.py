@@ -4,7 +4,8 @@ The LMGC90 anchor scene (BENCHMARKS.md, "Engine speed against LMGC90"): N polydi
 grains (the study's size classes) in a box, zero gravity, mu 0.4 grains / 0 walls,
 theta 0.5, NLGS, quad tolerance 1.666e-4, dt 2e-4, confining stress 1e4 on the walls.
 Isotropic compaction from the loose lattice for `--compaction` seconds of simulated
-time, then biaxial compression (top wall at 1 cm/s) for `--biaxial` steps. A contact update is one local solve of one contact point.
+time, then biaxial compression (top wall at 1 cm/s) for `--biaxial` steps. A contact
+update is one local solve of one contact point.
 
     python scripts/bench_engine.py                       # 1000 disks
     python scripts/bench_engine.py --shape polygon       # 1000 pentagons
