@@ -10,12 +10,14 @@ once per setting, each from the same state, with the engine's own kernels:
   with a cap of --cap sweeps.
 
 Against a tight solve of the same step (``--reference``, natural-map residual, default
-nncg+1.3@1e-8 capped at --cap) it prints, per setting, the median over the records of: the
+nncg+1.3@1e-8 capped at --reference-cap) it prints, per setting, the median over the records of: the
 sweeps, the ms of the step, the natural-map residual reached, the error of the walls'
 forces (|F - F_ref| / |F_ref| over the four walls' components) and of the walls' q/p.
 
     python scripts/bench_methods.py CONFIG RUN --records -1 -5 -10 \\
         --settings configs nlgs@1e-5 nncg@1e-5 nncg+1.3@1e-5 nlgs@1e-6 nncg+1.3@1e-6
+    python scripts/bench_methods.py CONFIG RUN --cap 2000 --settings nlgs@1e-12 nlgs+1.5@1e-12
+        # a fixed budget: what 2000 sweeps of each method give
 """
 
 from __future__ import annotations
@@ -76,13 +78,14 @@ def main() -> None:
     ap.add_argument("--settings", nargs="+",
                     default=["configs", "nlgs@1e-5", "nncg@1e-5", "nncg+1.3@1e-5"])  # fmt: skip
     ap.add_argument("--reference", default="nncg+1.3@1e-8")
-    ap.add_argument("--cap", type=int, default=100000)
+    ap.add_argument("--cap", type=int, default=100000, help="sweeps cap of the settings")
+    ap.add_argument("--reference-cap", type=int, default=100000)
     a = ap.parse_args()
     rows: dict[str, list[tuple]] = {s: [] for s in a.settings}
     for k in a.records:
         model, data, info = record_step(a.config, a.run, k)
         one_step(model, data)  # compile, caches warm
-        ref, _ = one_step(setting_model(model, a.reference, a.cap), data)
+        ref, _ = one_step(setting_model(model, a.reference, a.reference_cap), data)
         f_ref = ref.wall_reaction.ravel()
         qp_ref = walls_q_over_p(ref)
         print(f"record {k} (step {info.get('step', '?')}, {info.get('stage', '?')}): "

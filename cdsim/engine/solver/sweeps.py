@@ -506,7 +506,8 @@ def _sweep_once(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, sums, 
 @jit.inline
 def _momentum(n_c, beta, pts, rn, rt, keep, p, bodies, walls):
     """NNCG's step after a sweep: r += beta p (with v += M^-1 H beta p), then
-    p <- beta p + (r_sweep - r_before), r_before = keep (2, n_c)."""
+    p <- beta p + (r_sweep - r_before), r_before = keep (2, n_c), which then holds
+    the new r (the next sweep's r_before)."""
     c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj = pts[:8]
     vx, vy, om, inv_mass, inv_inertia = bodies
     wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass = walls
@@ -517,6 +518,8 @@ def _momentum(n_c, beta, pts, rn, rt, keep, p, bodies, walls):
         p[1, k] = dt + (rt[k] - keep[1, k])
         rn[k] += dn
         rt[k] += dt
+        keep[0, k] = rn[k]
+        keep[1, k] = rt[k]
         i = c_i[k]
         j = c_j[k]
         nx = c_nx[k]
@@ -542,6 +545,16 @@ def _momentum(n_c, beta, pts, rn, rt, keep, p, bodies, walls):
 
 
 @jit.inline
+def _restart(n_c, rn, rt, keep, p):
+    """NNCG's restart after a sweep: p <- r_sweep - r_before, keep <- r_sweep."""
+    for k in range(n_c):
+        p[0, k] = rn[k] - keep[0, k]
+        p[1, k] = rt[k] - keep[1, k]
+        keep[0, k] = rn[k]
+        keep[1, k] = rt[k]
+
+
+@jit.inline
 def _until_converged(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, method):
     """The until-converged loop, written once: sweeps until the norm is below tol or
     max_iter sweeps; returns (iterations, residual, converged).
@@ -563,12 +576,12 @@ def _until_converged(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, m
     keep = np.empty((2, n_c if method == 1 else 0))
     p = np.zeros((2, n_c if method == 1 else 0))
     g_prev = 0.0
+    if method == 1:
+        keep_impulses(n_c, rn, rt, keep[0], keep[1])
     it = 0
     res = 0.0
     while it < max_iter:
         it += 1
-        if method == 1:
-            keep_impulses(n_c, rn, rt, keep[0], keep[1])
         res, stop, g = _sweep_once(
             two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, sums, prev
         )
@@ -577,7 +590,7 @@ def _until_converged(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, m
         if method == 1:
             beta = g / g_prev if g_prev > 0.0 else 2.0
             if beta > 1.0:  # restart: p = dx
-                _momentum(n_c, 0.0, pts, rn, rt, keep, p, bodies, walls)
+                _restart(n_c, rn, rt, keep, p)
             else:
                 _momentum(n_c, beta, pts, rn, rt, keep, p, bodies, walls)
             g_prev = g
