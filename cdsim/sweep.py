@@ -41,6 +41,21 @@ single-threaded), with ``--resume`` when the member's run file exists, and if th
 process fails (any exit but 0, 2 or 130), once more with ``--resume``; one
 member failing never stops the others. Running the same sweep again skips the
 complete members and resumes the others bit for bit (tests/test_sweep.py).
+
+What a sweep refuses or reports (tests/test_hostile_sweep.py): more than
+MAX_MEMBERS members, counted before any member is built; a setting or ``set``
+that gives ``seed`` or ``name`` (the sweep sets each member's: seeds by
+``replicas``); a second sweep in a directory another one is running in (a lock,
+``DIR/.sweep.lock``, held while the sweep runs); a manifest that does not parse
+(:func:`cdsim.io.manifest.read_manifest`); a member whose ``initial:`` source is
+missing, being written, or lacks the record (invalid, before anything runs), or
+whose source changed since the sweep first saw it: the sha256 of every source is
+kept in ``sweep.json`` (``initial_sha256``) and checked on every run of the sweep
+and by the worker before each member starts (a resume checks it against its run
+file's own record: :func:`cdsim.protocol.initial.check_source_unchanged`). A
+member whose run file is already complete is not run again: its CPU time stays
+the one measured when it ran (``cpu_seconds`` and ``run_seconds`` add up the
+attempts of every run of the sweep that ran it).
 """
 
 from __future__ import annotations
@@ -63,14 +78,15 @@ from typing import Any
 
 import yaml
 
-from cdsim.config import ConfigError, load_yaml, parse_config
+from cdsim.config import INT64_MAX, MAX_PERTURB, ConfigError, load_yaml, parse_config
 from cdsim.io.files import atomic_write_text
 from cdsim.io.journal import journal_path
-from cdsim.io.manifest import MANIFEST_COLUMNS, read_manifest, write_manifest
+from cdsim.io.manifest import ManifestError, read_manifest, write_manifest
 
 SWEEP_KEYS = ("base", "name", "set", "grid", "settings", "replicas")
 REPLICA_KEYS = ("count", "seeds", "perturb")
-MAX_MEMBERS = 100_000
+MAX_MEMBERS = 10_000  # validating a member's config takes about 3 ms: 30 s at the bound
+SWEEP_SET_KEYS = ("seed", "name")  # set by the sweep for each member: not in set/grid/settings
 # exit statuses of `cdsim run` a retry cannot change: 2 an invalid config or unusable
 # run file, 130 interrupted (the sweep itself was stopped)
 NOT_RETRIED = (2, 130)
@@ -208,6 +224,9 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
         base_config = load_yaml(base.read_text(encoding="utf-8"))
     except OSError as exc:
         raise SweepError("base", f"cannot read config file {base}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise SweepError("base", f"{base}: not a config (not UTF-8 text: byte {exc.start} "
+                         "is not)") from None  # fmt: skip
     except ConfigError as exc:
         raise SweepError("base", f"{base}: {exc}") from None
     if not isinstance(base_config, dict):
@@ -227,6 +246,7 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
             _parts(k)
         except ValueError as exc:
             raise SweepError(f"set.{k}", str(exc)) from None
+        _not_sweep_set(k, f"set.{k}")
     if "grid" in data and "settings" in data:
         raise SweepError("settings", "not allowed together with grid; give one of the two")
     if "grid" in data:
@@ -235,11 +255,19 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
             raise SweepError("grid", "must be a mapping of dotted config keys to lists of values")
         keys = tuple(str(k) for k in grid)
         values = [_plain_number_list(grid[k], f"grid.{k}") for k in keys]
+        n_grid = math.prod(len(v) for v in values)
+        if n_grid > MAX_MEMBERS:
+            sizes = " x ".join(str(len(v)) for v in values)
+            raise SweepError("grid", f"{sizes} = {n_grid} combinations: at most {MAX_MEMBERS} "
+                             "members a sweep (split it into several sweeps)")  # fmt: skip
         settings = tuple(dict(zip(keys, combo)) for combo in itertools.product(*values))
     elif "settings" in data:
         items = data["settings"]
         if not isinstance(items, list) or not items:
             raise SweepError("settings", "must be a non-empty list of mappings key: value")
+        if len(items) > MAX_MEMBERS:
+            raise SweepError("settings", f"{len(items)} settings: at most {MAX_MEMBERS} members "
+                             "a sweep (split it into several sweeps)")  # fmt: skip
         for i, item in enumerate(items):
             if not isinstance(item, Mapping):
                 raise SweepError(f"settings[{i}]", f"must be a mapping, got {_preview(item)}")
@@ -248,10 +276,12 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     else:
         keys, settings = (), ({},)
     for k in keys:
+        where = f"grid.{k}" if "grid" in data else "settings"
         try:
             _parts(k)
         except ValueError as exc:
-            raise SweepError(f"grid.{k}" if "grid" in data else "settings", str(exc)) from None
+            raise SweepError(where, str(exc)) from None
+        _not_sweep_set(k, where if "grid" in data else f"settings: {k}")
 
     reps = data.get("replicas", 1)
     perturb = None
@@ -280,9 +310,13 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
             if (
                 isinstance(perturb, bool)
                 or not isinstance(perturb, (int, float))
-                or not (math.isfinite(perturb) and perturb > 0)
+                or not (math.isfinite(perturb) and 0 < perturb <= MAX_PERTURB)
             ):
-                raise SweepError("replicas.perturb", "must be a number > 0 (x grain diameter)")
+                raise SweepError(
+                    "replicas.perturb",
+                    f"must be a number in (0, {MAX_PERTURB:g}] (x grain diameter: twins of one "
+                    f"start), got {_preview(perturb)}",
+                )
             if "initial" not in base_config:
                 raise SweepError(
                     "replicas.perturb",
@@ -292,12 +326,29 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
         count, seeds = reps, None
     if isinstance(count, bool) or not isinstance(count, int) or count < 1:
         raise SweepError("replicas", f"must be an integer >= 1 or a mapping, got {_preview(count)}")
+    if len(settings) * count > MAX_MEMBERS:  # before a seed or a member is built
+        raise SweepError(
+            "replicas", f"{len(settings)} settings x {count} replicas = {len(settings) * count} "
+            f"members: at most {MAX_MEMBERS} a sweep (split it into several sweeps)",
+        )  # fmt: skip
     seeds = tuple(seeds) if seeds is not None else tuple(seed0 + r for r in range(count))
-    if len(settings) * count > MAX_MEMBERS:
-        raise SweepError("", f"{len(settings) * count} members: at most {MAX_MEMBERS}")
+    if max(seeds) > INT64_MAX:
+        raise SweepError("replicas", f"seeds up to {max(seeds)}: at most {INT64_MAX}")
     sweep = Sweep(name, base, base_config, keys, settings, seeds, perturb, src, fixed)
     sweep.members = _members(sweep)
     return sweep
+
+
+def _not_sweep_set(key: str, where: str) -> None:
+    if key in SWEEP_SET_KEYS:
+        how = (
+            "seed, seed+1, ... of the base, or replicas: {seeds: [...]}"
+            if key == "seed"
+            else "<the base's name>-<member id>"
+        )
+        raise SweepError(
+            where, f"{key} is set by the sweep for each member ({how}); it cannot be set here"
+        )
 
 
 def _members(sweep: Sweep) -> list[Member]:
@@ -348,6 +399,84 @@ def _member_config_text(sweep: Sweep, member: Member, members_dir: Path) -> str:
     return head + yaml.safe_dump(cfg, sort_keys=False)
 
 
+def _source_of(sweep: Sweep, member: Member) -> tuple[Path, int | str] | None:
+    """(the resolved run file, the record) a member's ``initial:`` starts from, or None."""
+    init = (member.config or {}).get("initial")
+    if not isinstance(init, dict) or not isinstance(init.get("run"), str):
+        return None
+    src = Path(init["run"])
+    if not src.is_absolute():
+        src = sweep.base.parent / src
+    return src.resolve(), init.get("record", "last")
+
+
+def check_sources(sweep: Sweep) -> None:
+    """Mark invalid (in place) the members whose ``initial:`` source cannot be started
+    from: missing, being written, not a run file, without the record
+    (:func:`cdsim.protocol.initial.probe_source`; each source and record probed once)."""
+    from cdsim.protocol.initial import probe_source
+
+    seen: dict[tuple[Path, int | str], str | None] = {}
+    for i, m in enumerate(sweep.members):
+        src = _source_of(sweep, m)
+        if src is None:
+            continue
+        if src not in seen:
+            seen[src] = probe_source(*src)
+        if seen[src]:
+            sweep.members[i] = Member(m.id, m.setting, m.replica, m.seed, m.values, None,
+                                      seen[src])  # fmt: skip
+
+
+def _refuse_invalid(sweep: Sweep) -> None:
+    m = sweep.invalid[0]
+    more = f" (and {len(sweep.invalid) - 1} more)" if len(sweep.invalid) > 1 else ""
+    raise SweepError(f"member {m.id} {json.dumps(m.values)}", f"{m.error}{more}")
+
+
+def _read_info(out: Path) -> dict:
+    path = out / "sweep.json"
+    if not path.exists():
+        return {}
+    try:
+        info = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError):
+        info = None
+    if not isinstance(info, dict):
+        raise SweepError("", f"{path}: damaged (not the JSON mapping a sweep writes); remove it "
+                         "and run the sweep again (its complete members are kept)")  # fmt: skip
+    return info
+
+
+def source_hashes(sweep: Sweep, out: Path, rows: dict) -> dict[str, str]:
+    """sha256 of every ``initial:`` source, by its path relative to ``out``; SweepError when
+    one differs from the sha256 ``sweep.json`` recorded and a member already ran from it."""
+    from cdsim.protocol.initial import file_sha256
+
+    recorded = _read_info(out).get("initial_sha256") or {}
+    users: dict[str, list[str]] = {}
+    for m in sweep.members:
+        src = _source_of(sweep, m)
+        if src is not None:
+            users.setdefault(os.path.relpath(src[0], out.resolve()), []).append(m.id)
+    hashes = {}
+    for rel, ids in users.items():
+        path = (out / rel).resolve()
+        if not path.is_file():
+            continue  # its members are invalid (check_sources)
+        sha = file_sha256(path)
+        ran = [i for i in ids if (out / "members" / f"{i}.h5").exists()]
+        if ran and recorded.get(rel) not in (None, sha):
+            raise SweepError(
+                f"member {ran[0]}",
+                f"initial.run {path} changed since members started from it (sha256 "
+                f"{sha[:12]}..., the sweep recorded {str(recorded[rel])[:12]}...); restore it, "
+                "or run the sweep into another directory (-o) to start every member again",
+            )
+        hashes[rel] = sha
+    return hashes
+
+
 def prepare(sweep: Sweep, outdir: str | os.PathLike, skip_invalid: bool = False) -> dict:
     """Write the sweep directory's member configs, sweep.json and manifest; returns rows.
 
@@ -355,13 +484,14 @@ def prepare(sweep: Sweep, outdir: str | os.PathLike, skip_invalid: bool = False)
     Rows of a manifest already there keep their status, attempts and times.
     """
     if sweep.invalid and not skip_invalid:
-        m = sweep.invalid[0]
-        more = f" (and {len(sweep.invalid) - 1} more)" if len(sweep.invalid) > 1 else ""
-        raise SweepError(f"member {m.id} {json.dumps(m.values)}", f"{m.error}{more}")
+        _refuse_invalid(sweep)
     out = Path(outdir)
     members_dir = out / "members"
+    try:
+        old = {r["member"]: r for r in read_manifest(out)}
+    except ManifestError as exc:
+        raise SweepError("", str(exc)) from None
     members_dir.mkdir(parents=True, exist_ok=True)
-    old = {r["member"]: r for r in read_manifest(out)}
     rows: dict[str, dict] = {}
     for m in sweep.members:
         cfg_path = members_dir / f"{m.id}.yaml"
@@ -386,15 +516,18 @@ def prepare(sweep: Sweep, outdir: str | os.PathLike, skip_invalid: bool = False)
                     )
                 atomic_write_text(cfg_path, text)
             prev = old.get(m.id)
-            if prev and prev.get("status") == "complete" and run_path.exists():
-                row.update({k: prev[k] for k in ("status", "attempts", "run_seconds",
-                                                 "cpu_seconds")})  # fmt: skip
+            if prev and prev.get("setting") == row["setting"] and run_path.exists():
+                # what earlier runs of the sweep spent on it is kept (and added to)
+                row.update({k: prev[k] for k in ("attempts", "run_seconds", "cpu_seconds")})
+                if prev.get("status") == "complete":
+                    row["status"] = "complete"
         rows[m.id] = row
+    hashes = source_hashes(sweep, out, rows)
     info = {
         "name": sweep.name, "base": os.path.relpath(sweep.base.resolve(), out.resolve()),
         "keys": list(sweep.keys), "set": sweep.fixed, "settings": list(sweep.settings),
         "seeds": list(sweep.seeds),
-        "perturb": sweep.perturb, "members": len(sweep.members),
+        "perturb": sweep.perturb, "members": len(sweep.members), "initial_sha256": hashes,
     }  # fmt: skip
     atomic_write_text(out / "sweep.json", json.dumps(info, indent=1, default=str) + "\n")
     write_manifest(out, rows)
@@ -413,20 +546,45 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child before e
         pass
 
 
-def run_member(config: str, run_file: str, attempts: int = 2) -> dict:
+def _complete_already(config: str, run_file: str) -> bool:
+    """Whether the member's run file is a complete run of its config (a resume would
+    do nothing): read from the file, no process started."""
+    if not Path(run_file).exists():
+        return False
+    try:
+        from cdsim.config import load_config
+        from cdsim.run import run_complete
+
+        return run_complete(load_config(config), run_file)
+    except Exception:  # unreadable or another config: let `cdsim run --resume` say why
+        return False
+
+
+def run_member(config: str, run_file: str, attempts: int = 2,
+               sources: dict[str, str] | None = None) -> dict:  # fmt: skip
     """Run (or resume) one member's config into its run file; the task a worker runs.
 
     Up to ``attempts`` processes: the first resumes the run file if it exists, a
     second (after a failure other than exit 2 or 130) resumes what the first wrote.
-    Returns {status, attempts, run_seconds, cpu_seconds, returncode, error}.
+    ``sources``: the sha256 its ``initial:`` source must have (path -> hex), checked
+    before each process starts (a differing source: status invalid, nothing run). A run
+    file that is already complete is not run again (``noop``: no time is added).
+    Returns {status, attempts, run_seconds, cpu_seconds, returncode, error, noop}.
     """
     import resource
 
+    if _complete_already(config, run_file):
+        return {"status": "complete", "attempts": 0, "returncode": 0, "error": "",
+                "run_seconds": 0.0, "cpu_seconds": 0.0, "noop": True}  # fmt: skip
     env = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
     cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     rc, err, n = 1, "", 0
     while n < attempts:
+        changed = _changed_source(sources)
+        if changed:
+            rc, err = 2, changed
+            break
         n += 1
         cmd = [sys.executable, "-m", "cdsim.cli", "run", config, "-o", run_file, "--quiet"]
         if Path(run_file).exists():
@@ -448,10 +606,40 @@ def run_member(config: str, run_file: str, attempts: int = 2) -> dict:
     else:
         status = "failed"
     return {
-        "status": status, "attempts": n, "returncode": rc, "error": err[:500],
+        "status": status, "attempts": n, "returncode": rc, "error": err[:500], "noop": False,
         "run_seconds": round(time.perf_counter() - t0, 3),
         "cpu_seconds": round((cpu1.ru_utime + cpu1.ru_stime) - (cpu0.ru_utime + cpu0.ru_stime), 3),
     }  # fmt: skip
+
+
+def _changed_source(sources: dict[str, str] | None) -> str:
+    """The error line of an ``initial:`` source whose sha256 is not the expected one."""
+    from cdsim.protocol.initial import file_sha256
+
+    for path, sha in (sources or {}).items():
+        try:
+            now = file_sha256(Path(path))
+        except OSError as exc:
+            return f"error: initial.run: {path}: {exc.strerror}"
+        if now != sha:
+            return (f"error: initial.run: {path} changed since the sweep started (sha256 "
+                    f"{now[:12]}..., expected {sha[:12]}...); nothing was run")  # fmt: skip
+    return ""
+
+
+def _add_times(row: dict, res: dict) -> None:
+    """A member's row after a task: the status and error, the attempts and times added to
+    what earlier runs of the sweep spent on it (a no-op task adds nothing)."""
+    row.update(status=res["status"], error=res.get("error", ""))
+    if res.get("noop"):
+        return
+    for key in ("attempts", "run_seconds", "cpu_seconds"):
+        try:
+            before = float(row.get(key) or 0)
+        except ValueError:
+            before = 0.0
+        total = before + float(res.get(key) or 0)
+        row[key] = int(total) if key == "attempts" else round(total, 3)
 
 
 # --- the sweep -----------------------------------------------------------------------
@@ -468,8 +656,44 @@ def _client(scheduler: str | None, workers: int | None):  # noqa: ANN202
     cluster = LocalCluster(
         n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
         silence_logs=logging.ERROR,
+        # no dashboard; the scheduler's own HTTP server (health checks) on a free port, not
+        # on 8787, which another cluster may hold ("Port 8787 is already in use" warnings)
+        scheduler_kwargs={"dashboard_address": ":0"},
     )  # fmt: skip
     return Client(cluster), cluster
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """A signal (``signum``) stopped the sweep; the complete members are in the manifest."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__()
+        self.signum = signum
+
+
+def _start_client(scheduler: str | None, workers: int | None):  # noqa: ANN202
+    """:func:`_client`, with SIGINT, SIGTERM and SIGHUP held until the cluster is up (a
+    cluster stopped half-way through its start cannot be closed cleanly); a signal that
+    came meanwhile closes it and raises SweepInterrupted."""
+    stop = [getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n)]
+    got: list[int] = []
+    old = {}
+    try:
+        for sig in stop:
+            old[sig] = signal.signal(sig, lambda signum, frame: got.append(signum))
+    except ValueError:  # not the main thread: no handlers to hold
+        pass
+    try:
+        client, cluster = _client(scheduler, workers)
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+    if got:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+        raise SweepInterrupted(got[0])
+    return client, cluster
 
 
 def run_sweep(
@@ -486,12 +710,52 @@ def run_sweep(
     Complete members (manifest and run file) are skipped; the others are submitted
     to the Dask cluster, and the manifest is rewritten as each one ends.
     """
+    from cdsim.io.journal import _acquire_lock, _LockHeld, _release_lock
+
+    out = Path(outdir)
+    check_sources(sweep)
+    if sweep.invalid and not skip_invalid:
+        _refuse_invalid(sweep)  # before anything is written
+    made = [d for d in (out, *out.parents) if not d.exists()]
+    out.mkdir(parents=True, exist_ok=True)
+    lock = out / ".sweep.lock"
+    try:
+        fd = _acquire_lock(lock)
+    except _LockHeld:
+        raise SweepError(
+            "", f"{out}: another sweep is running in this directory (its lock {lock} is held); "
+            "wait for it to end, or give another directory with -o",
+        ) from None  # fmt: skip
+    fresh = out in made  # this sweep made the directory: a failure before the manifest
+    try:  # exists removes it (nothing half-done)
+        return _run_sweep(sweep, out, scheduler, workers, skip_invalid, say)
+    except BaseException:
+        if fresh and not (out / "manifest.csv").exists():
+            import shutil
+
+            _release_lock(lock, fd)
+            fd = None
+            shutil.rmtree(out, ignore_errors=True)
+            for d in made[1:]:
+                try:
+                    d.rmdir()
+                except OSError:
+                    break
+        raise
+    finally:
+        if fd is not None:
+            _release_lock(lock, fd)
+
+
+def _run_sweep(sweep: Sweep, out: Path, scheduler: str | None, workers: int | None,
+               skip_invalid: bool, say: Callable[[str], None]) -> dict[str, dict]:  # fmt: skip
     from dask.distributed import as_completed
 
     from .run import fmt_seconds
 
-    out = Path(outdir)
     rows = prepare(sweep, out, skip_invalid=skip_invalid)
+    hashes = _read_info(out).get("initial_sha256") or {}
+    sources = {str((out / rel).resolve()): sha for rel, sha in hashes.items()}
     # replica-major: every setting gets its first replica before any gets a second, so a
     # sweep stopped part way has balanced ensembles (Dask runs tasks in submission order)
     todo = sorted(
@@ -506,15 +770,25 @@ def run_sweep(
     )
     if not todo:
         return rows
-    client, cluster = _client(scheduler, workers)
+    try:
+        client, cluster = _start_client(scheduler, workers)
+    except (OSError, ValueError, TypeError) as exc:  # no scheduler there, or no address
+        if not scheduler:
+            raise
+        raise SweepError(
+            "", f"--scheduler {scheduler}: cannot connect: {exc} (give the address a running "
+            "Dask scheduler prints, tcp://HOST:PORT)",
+        ) from None  # fmt: skip
     members_dir = out / "members"
     try:
         futures = {}
         for m in todo:
+            src = _source_of(sweep, m)
+            mine = {str(src[0]): sources[str(src[0])]} if src and str(src[0]) in sources else {}
             f = client.submit(
                 run_member, str((members_dir / f"{m.id}.yaml").resolve()),
                 str((members_dir / f"{m.id}.h5").resolve()), key=f"cdsim-{sweep.name}-{m.id}",
-                pure=False,
+                pure=False, sources=mine,
             )  # fmt: skip
             futures[f] = m
         t0 = time.perf_counter()
@@ -524,7 +798,7 @@ def run_sweep(
                 res = f.result()
             except Exception as exc:  # the worker died or could not run the task
                 res = {"status": "failed", "attempts": 1, "error": f"{type(exc).__name__}: {exc}"}
-            rows[m.id].update({c: res.get(c, "") for c in MANIFEST_COLUMNS if c in res})
+            _add_times(rows[m.id], res)
             write_manifest(out, rows)
             elapsed = time.perf_counter() - t0
             eta = elapsed / k * (len(todo) - k)

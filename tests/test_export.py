@@ -192,8 +192,8 @@ def test_walls_are_the_box_sides_with_their_forces(mixed) -> None:
 
 def test_time_series_lists_every_record_at_its_time(mixed) -> None:
     run_path, out = mixed
-    with read_run(run_path) as run:
-        times = run.steps["time"].to_numpy()
+    with read_run(run_path) as run:  # step x dt, not the sum of dt (cdsim.analysis.vtk)
+        times = run.steps["step"].to_numpy() * float(run.config["solver"]["dt"])
     for kind in ("grains", "contacts", "walls"):
         root = ET.parse(out / f"{kind}.pvd").getroot()
         assert root.get("type") == "Collection"

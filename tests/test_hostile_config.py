@@ -238,7 +238,7 @@ def test_a_gap_recovery_time_shorter_than_the_step_is_refused():
     "changes, path",
     [
         ({"bodies__0__diameter": 1e200, "bodies__0__position": [0.0, 1e200]}, "bodies[0].diameter"),
-        ({"density": 1e300, "bodies__0__diameter": 1e10, "bodies__0__position": [0, 1e10]},
+        ({"density": 1e6, "bodies__0__diameter": 1e160, "bodies__0__position": [0, 1e160]},
          "bodies[0].diameter"),
         ({"bodies__0__diameter": 1e-170, "bodies__0__position": [0.0, 1.0]}, "bodies[0].diameter"),
     ],
@@ -249,5 +249,5 @@ def test_grains_whose_mass_overflows_or_underflows_are_refused(changes, path):
 
 
 def test_sample_grains_whose_mass_overflows_are_refused():
-    text = _with(SAMPLE, density=1e300, sample__size_classes=[{"diameter": 1e5, "fraction": 1.0}])
+    text = _with(SAMPLE, density=1e6, sample__size_classes=[{"diameter": 1e160, "fraction": 1.0}])
     assert "finite and > 0" in _refused(text, "sample.size_classes[0].diameter")

@@ -320,9 +320,9 @@ def test_a_sweep_runs_on_a_separately_started_scheduler_and_worker(ref, tmp_path
 
 def test_placeholders_give_each_replica_its_own_value(tmp_path):
     """{replica} and {seed} in a string value: replica r of one sweep feeds replica r."""
-    sweep = _write(tmp_path, "base: base.yaml\nsettings:\n  - {name: 'x-{replica:02d}-{seed}'}\n"
+    sweep = _write(tmp_path, "base: base.yaml\nsettings:\n  - {solver.dt: 1.0e-3}\n"
                              "replicas: {seeds: [7, 9]}\n", "p.yaml")  # fmt: skip
-    sw = load_sweep(sweep)
+    sw = load_sweep(sweep)  # the sweep names its members (a setting of name is refused)
     assert [m.config["name"] for m in sw.members] == ["tiny-sweep-s000-r00", "tiny-sweep-s000-r01"]
     sweep.write_text("base: base.yaml\nsettings:\n  - {stages.shear.name: 'x-{replica:02d}-{seed}'}"
                      "\nreplicas: {seeds: [7, 9]}\n")  # fmt: skip
@@ -366,7 +366,7 @@ def test_members_are_submitted_replica_major(tmp_path, monkeypatch):
     order: list[str] = []
 
     class Recorder:  # a client that records what is submitted and runs nothing
-        def submit(self, fn, cfg, run, key, pure):  # noqa: ANN001, ANN202
+        def submit(self, fn, cfg, run, key, pure, **kw):  # noqa: ANN001, ANN003, ANN202
             order.append(Path(cfg).stem)
 
         def close(self) -> None:

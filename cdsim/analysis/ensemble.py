@@ -25,6 +25,15 @@ Files written into the sweep directory:
   error around each setting's mean) and, per swept numeric key,
   ``ensemble_<key>.png`` (the residual measures against the key, error bars one
   standard error).
+
+Written into ``dest`` (default the sweep directory); :func:`ensemble_paths` lists
+them. What the ensemble cannot say is returned as warnings (``warnings``, a list the
+caller gives; ``cdsim ensemble --strict`` fails on them): members not complete (left
+out), members at a stage's cap, and settings some or all of whose members have no
+record in the residual window (their residual columns are then empty, and no
+figure is drawn for a measure no setting has). The manifest is read by
+:func:`cdsim.io.manifest.read_manifest`, which refuses a damaged one
+(tests/test_hostile_sweep.py).
 """
 
 from __future__ import annotations
@@ -56,6 +65,20 @@ CURVES = ("q_over_p", "q_over_p_walls", "a", "an", "at", "phi", "z")
 
 class EnsembleError(Exception):
     """A sweep directory that cannot be analysed (no manifest, no complete member)."""
+
+
+OUTPUT_TABLES = ("members.csv", "ensemble.csv", "ensemble_curves.csv")
+
+
+def ensemble_paths(outdir: str | os.PathLike) -> list[Path]:
+    """The files an ensemble writes into outdir (tables and figures) that exist or could."""
+    out = Path(outdir)
+    figs = sorted(out.glob("ensemble_*.png")) if out.is_dir() else []
+    return (
+        [out / n for n in OUTPUT_TABLES]
+        + [out / "ensemble_curves.png"]
+        + [f for f in figs if f.name != "ensemble_curves.png"]
+    )
 
 
 def _member_curves(run_file: Path, cache: Path) -> pd.DataFrame:
@@ -130,31 +153,56 @@ def analyze_sweep(
     eq_from: float = RESIDUAL_EQ_FROM,
     eq_step: float = EQ_STEP,
     say: Callable[[str], None] = print,
+    dest: str | os.PathLike | None = None,
+    warnings: list[str] | None = None,
 ) -> list[Path]:
-    """Write members.csv, ensemble.csv, ensemble_curves.csv and figures; returns paths."""
+    """Write members.csv, ensemble.csv, ensemble_curves.csv and figures into ``dest``
+    (default ``outdir``, the sweep directory); returns their paths. Appends to
+    ``warnings`` (else says) what the ensemble cannot say (module docstring)."""
     from cdsim.analysis import atomic_write
-    from cdsim.io.manifest import read_manifest
+    from cdsim.io import RunFileError
+    from cdsim.io.manifest import ManifestError, read_manifest
 
     out = Path(outdir)
-    rows = read_manifest(out)
+    dest = out if dest is None else Path(dest)
+    warned: list[str] = [] if warnings is None else warnings
+
+    def warn(text: str) -> None:
+        warned.append(text)
+        if warnings is None:
+            say(f"WARNING: {text}")
+
+    try:
+        rows = read_manifest(out)
+    except ManifestError as exc:
+        raise EnsembleError(str(exc)) from None
     if not rows:
         raise EnsembleError(f"{out}: no manifest.csv (not a sweep directory)")
-    info = json.loads((out / "sweep.json").read_text()) if (out / "sweep.json").exists() else {}
-    keys = list(info.get("keys", []))
+    try:
+        info = json.loads((out / "sweep.json").read_text()) if (out / "sweep.json").exists() else {}
+        keys = [str(k) for k in info.get("keys", [])]
+    except (ValueError, UnicodeDecodeError, AttributeError, TypeError) as exc:
+        raise EnsembleError(f"{out / 'sweep.json'}: damaged ({exc}); rerun the sweep to "
+                            "rewrite it") from None  # fmt: skip
     complete = [r for r in rows if r["status"] == "complete"]
     if not complete:
         raise EnsembleError(f"{out}: no complete member yet")
     if len(complete) < len(rows):
-        say(f"{out}: {len(rows) - len(complete)} of {len(rows)} members not complete, left out")
+        left = [r["member"] for r in rows if r["status"] != "complete"]
+        warn(f"{out}: {len(left)} of {len(rows)} members not complete, left out: "
+             + ", ".join(left[:10]) + (" ..." if len(left) > 10 else ""))  # fmt: skip
     per_member, curves_by_member = [], {}
     for k, r in enumerate(complete, 1):
         run_file = out / r["run_file"]
-        cv = _member_curves(run_file, run_file.with_suffix(".curves.csv"))
+        try:
+            cv = _member_curves(run_file, run_file.with_suffix(".curves.csv"))
+        except RunFileError as exc:
+            raise EnsembleError(f"member {r['member']}: {exc}") from None
         curves_by_member[r["member"]] = cv
         setting = json.loads(r["setting"])
         row = {"member": r["member"], "setting": r["setting"], "seed": int(r["seed"]),
                "cpu_seconds": float(r["cpu_seconds"] or "nan")}  # fmt: skip
-        row.update({key: setting.get(key) for key in keys})
+        row.update({key: _scalar(setting.get(key)) for key in keys})
         row["at_cap"] = ";".join(stages_at_cap(run_file))
         row.update(member_measures(cv, eq_from))
         per_member.append(row)
@@ -162,18 +210,32 @@ def analyze_sweep(
     members = pd.DataFrame(per_member)
     capped = members[members["at_cap"] != ""]
     if len(capped):
-        say(
-            f"{out}: WARNING: {len(capped)} of {len(members)} members stopped a stage at its "
+        warn(
+            f"{out}: {len(capped)} of {len(members)} members stopped a stage at its "
             "max_duration, short of its end criterion: "
             + ", ".join(f"{m} ({s})" for m, s in zip(capped["member"], capped["at_cap"]))
         )
+    for setting, grp in members.groupby("setting", sort=False):
+        empty = grp[grp["n_records"] == 0]
+        if len(empty):
+            which = "none" if len(empty) == len(grp) else f"{len(empty)} of {len(grp)}"
+            warn(
+                f"setting {_label(setting)}: {which} of its members have a biaxial record "
+                f"with eq >= {eq_from:g} (the residual window): "
+                + (
+                    "its residual columns are empty"
+                    if len(empty) == len(grp)
+                    else "its residual means are over the others"
+                )  # fmt: skip
+                + "; lower --eq-from or shear further"
+            )
     fixed = {"member", "setting", "seed", "cpu_seconds", "n_records", "at_cap", *keys}
     measure_cols = [c for c in members.columns if c not in fixed]
 
     ens_rows, curve_parts = [], []
     for setting, grp in members.groupby("setting", sort=False):
         values = json.loads(setting)
-        row = {key: values.get(key) for key in keys}
+        row = {key: _scalar(values.get(key)) for key in keys}
         row.update(setting=setting, n=len(grp), n_at_cap=int((grp["at_cap"] != "").sum()),
                    cpu_seconds_mean=grp["cpu_seconds"].mean())  # fmt: skip
         for c in measure_cols:
@@ -184,7 +246,7 @@ def analyze_sweep(
         if not ends or len(ends) < len(mono):
             continue
         grid = np.arange(0.0, min(ends) + 1e-12, eq_step)
-        part = {key: values.get(key) for key in keys}
+        part = {key: _scalar(values.get(key)) for key in keys}
         part = pd.DataFrame({"setting": setting, **part, "eq": grid, "n": len(mono)})
         for c in CURVES:
             if not all(c in m for m in mono):
@@ -200,11 +262,62 @@ def analyze_sweep(
     ecurves = pd.concat(curve_parts, ignore_index=True) if curve_parts else pd.DataFrame()
     written = []
     for name, df in (("members", members), ("ensemble", ens), ("ensemble_curves", ecurves)):
-        path = out / f"{name}.csv"
+        path = dest / f"{name}.csv"
         atomic_write(path, lambda tmp, df=df: df.to_csv(tmp, index=False))
         written.append(path)
-    written += _figures(out, ens, ecurves, keys)
+    written += _figures(dest, ens, ecurves, keys, eq_from)
     return written
+
+
+# readable axis labels of the keys a sweep most often varies (others: the key itself)
+KEY_LABELS = {
+    "solver.dt": "time step dt (s)",
+    "solver.tolerance": "NLGS tolerance",
+    "solver.max_iterations": "NLGS max iterations",
+    "solver.alert": "alert distance (m)",
+    "solver.verlet_skin": "Verlet skin (m)",
+    "solver.gap_recovery_time": "gap recovery time (s)",
+    "solver.gap_recovery_slop": "gap recovery slop (m)",
+    "friction.grain_grain": r"grain-grain friction $\mu$",
+    "friction.grain_wall": r"grain-wall friction $\mu_w$",
+    "density": r"density (kg/m$^3$)",
+    "sample.count": "grains",
+    "sample.sides": "polygon sides",
+    "seed": "seed",
+}
+MEASURE_LABELS = {
+    "q_over_p": "q/p",
+    "q_over_p_walls": "q/p (walls)",
+    "a": "fabric anisotropy a",
+    "an": r"$a_n$",
+    "at": r"$a_t$",
+    "phi": "solid fraction",
+    "z": "coordination z",
+}
+
+
+def key_label(key: str) -> str:
+    """An axis label with units for a swept key: ``solver.dt`` -> ``time step dt (s)``;
+    a stage's key by its last part with the stage named (``stages.shear.velocity`` ->
+    ``velocity (m/s), stage shear``)."""
+    if key in KEY_LABELS:
+        return KEY_LABELS[key]
+    parts = key.split(".")
+    units = {"velocity": "m/s", "confining_stress": "Pa", "strain_rate": "1/s",
+             "max_duration": "s", "duration": "s", "eq": "", "e1": ""}  # fmt: skip
+    if parts[0].startswith("stages") and parts[-1] in units:
+        unit = f" ({units[parts[-1]]})" if units[parts[-1]] else ""
+        stage = parts[1] if len(parts) > 2 else parts[0][len("stages") :]
+        return f"{parts[-1].replace('_', ' ')}{unit}, stage {stage}"
+    return key
+
+
+def _scalar(value: object) -> object:
+    """A swept value as a table cell: numbers and strings as they are, lists and mappings
+    (a grid over ``gravity``, say) as their JSON text."""
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    return json.dumps(value, sort_keys=True)
 
 
 def _label(setting: str) -> str:
@@ -212,7 +325,12 @@ def _label(setting: str) -> str:
     return ", ".join(f"{k}={v}" for k, v in values.items()) or "base"
 
 
-def _figures(out: Path, ens: pd.DataFrame, ecurves: pd.DataFrame, keys: list[str]) -> list[Path]:
+def _finite(col: pd.Series) -> bool:
+    return bool(np.isfinite(pd.to_numeric(col, errors="coerce").to_numpy(dtype=float)).any())
+
+
+def _figures(out: Path, ens: pd.DataFrame, ecurves: pd.DataFrame, keys: list[str],
+             eq_from: float = RESIDUAL_EQ_FROM) -> list[Path]:  # fmt: skip
     import matplotlib
 
     matplotlib.use("Agg")
@@ -231,8 +349,8 @@ def _figures(out: Path, ens: pd.DataFrame, ecurves: pd.DataFrame, keys: list[str
                     g["eq"], m, lw=1.2, label=f"{_label(setting)} (n={g['n'].iloc[0]})"
                 )
                 ax.fill_between(g["eq"], m - s, m + s, color=line.get_color(), alpha=0.25, lw=0)
-            ax.set_xlabel(r"$\varepsilon_q$")
-            ax.set_ylabel({"q_over_p": "q/p", "an": r"$a_n$", "at": r"$a_t$"}.get(c, c))
+            ax.set_xlabel(r"deviatoric strain $\varepsilon_q$")
+            ax.set_ylabel(MEASURE_LABELS.get(c, c))
         axes[0][0].legend(fontsize=7)
         fig.suptitle("ensemble means, band: one standard error", fontsize=9)
         fig.tight_layout()
@@ -245,24 +363,31 @@ def _figures(out: Path, ens: pd.DataFrame, ecurves: pd.DataFrame, keys: list[str
         if x.isna().any():
             continue
         others = [k for k in keys if k != key]
-        shown = [c for c in ("q_over_p", "a", "an", "at") if f"{c}_mean" in ens]
+        shown = [c for c in ("q_over_p", "a", "an", "at")
+                 if f"{c}_mean" in ens and _finite(ens[f"{c}_mean"])]  # fmt: skip
+        if not shown:  # no setting reaches the residual window: nothing to draw
+            continue
         fig, axes = plt.subplots(1, len(shown), figsize=(4.2 * len(shown), 3.6), squeeze=False)
         groups = ens.groupby(others, sort=False) if others else [((), ens)]
         for ax, c in zip(axes[0], shown):
             for gkey, g in groups:
                 gkey = gkey if isinstance(gkey, tuple) else (gkey,)
-                lab = ", ".join(f"{k}={v}" for k, v in zip(others, gkey)) or None
+                lab = ", ".join(f"{key_label(k)} = {v}" for k, v in zip(others, gkey)) or None
                 order = np.argsort(pd.to_numeric(g[key]).to_numpy())
                 ax.errorbar(pd.to_numeric(g[key]).to_numpy()[order],
                             g[f"{c}_mean"].to_numpy()[order], yerr=g[f"{c}_sem"].to_numpy()[order],
                             marker="o", capsize=3, label=lab)  # fmt: skip
-            ax.set_xlabel(key)
-            ax.set_ylabel(f"residual {c}")
+            ax.set_xlabel(key_label(key))
+            ax.set_ylabel(f"residual {MEASURE_LABELS.get(c, c)}")
             if x.min() > 0 and x.max() / x.min() > 20:
                 ax.set_xscale("log")
         if others:
             axes[0][0].legend(fontsize=7)
-        fig.suptitle("residual state: ensemble mean +- one standard error", fontsize=9)
+        fig.suptitle(
+            rf"residual state (mean over the biaxial records with $\varepsilon_q \geq$ "
+            f"{eq_from:g}): ensemble mean +- one standard error",
+            fontsize=9,
+        )
         fig.tight_layout()
         path = out / f"ensemble_{key.replace('.', '_').replace('[', '_').replace(']', '')}.png"
         atomic_write(path, lambda tmp, fig=fig: fig.savefig(tmp, dpi=130, format="png"))

@@ -41,7 +41,14 @@ in six digits. A record whose run file has no body table cannot be exported
 is written to a temporary file beside it and renamed into place (modes as the
 umask allows, :func:`cdsim.analysis.atomic_write`); existing files are
 refused unless ``force``. Read back with meshio and VTK's own XML reader in
-``tests/test_export.py``.
+``tests/test_export.py``. The time of record k in the ``.pvd`` series is its step
+times the config's ``solver.dt`` (the steps table's ``time`` adds dt step after step,
+so it drifts by rounding; the step count does not). Before writing past the first
+record, the export checks that the records' files fit (the first record's size
+times the record count, against the free space): :class:`ExportNoRoom` (nothing
+more is written). ``cdsim export`` writes into a hidden directory and moves the
+files into place at the end, so an interrupted export leaves nothing
+(tests/test_hostile_sweep.py).
 """
 
 from __future__ import annotations
@@ -63,6 +70,28 @@ from cdsim import analysis
 DISK_SEGMENTS = 32  # vertices of a disk's outline polygon (area 0.64 % below the disk's)
 SLIDING_TOL = 1e-6  # relative distance to the Coulomb cone under which a contact slides
 KINDS = ("grains", "contacts", "walls")
+
+
+class ExportNoRoom(Exception):
+    """The export's files would not fit in the free space (or the file size limit)."""
+
+
+def export_targets(outdir: str | os.PathLike, records: Sequence[int]) -> list[Path]:
+    """Every file :func:`export_run` writes for ``records`` into ``outdir``."""
+    out = Path(outdir)
+    return [out / f"{kind}.pvd" for kind in KINDS] + [
+        out / f"{kind}_{k:06d}.vtu" for kind in KINDS for k in records
+    ]
+
+
+def record_times(run: Any) -> np.ndarray:
+    """Each record's time, s: its step x the config's solver.dt (the steps table's time
+    where the config gives no dt)."""
+    dt = ((getattr(run, "config", None) or {}).get("solver") or {}).get("dt")
+    steps = run.steps
+    if isinstance(dt, (int, float)) and not isinstance(dt, bool) and "step" in steps:
+        return steps["step"].to_numpy(dtype=np.int64) * float(dt)
+    return steps["time"].to_numpy(dtype=float)
 
 
 class ExportError(Exception):
@@ -367,6 +396,7 @@ def export_run(
     *,
     disk_segments: int = DISK_SEGMENTS,
     force: bool = False,
+    room_in: str | os.PathLike | None = None,
 ) -> ExportResult:
     """Write the VTK files of the module docstring for ``records`` (default all) of ``run``.
 
@@ -390,7 +420,6 @@ def export_run(
                 raise ExportError(f"{p} exists; use --force to overwrite")
     if out.exists() and not out.is_dir():
         raise ExportError(f"{out} exists and is not a directory")
-    times = run.steps["time"].to_numpy(dtype=float)
     mu_grain, mu_wall = friction_of(run)
     for k in recs:  # check every record before writing anything
         if not 0 <= k < n:
@@ -403,6 +432,7 @@ def export_run(
         )
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
+    times = record_times(run)
     for idx, k in enumerate(recs):
         bodies = bodies0 if idx == 0 else run.bodies(k)
         contacts, walls = run.contacts(k), run.walls(k)
@@ -416,9 +446,31 @@ def export_run(
             p = names[kind][idx]
             _write_vtu(p, meshes[kind])
             written.append(p)
+        if idx == 0 and len(recs) > 1:
+            _check_room(written, len(recs), room_in or out)
     for kind in KINDS:
         _write_pvd(series[kind], [(p, times[k]) for p, k in zip(names[kind], recs)])
     return ExportResult(series=series, files=written, records=recs)
+
+
+def _check_room(first: list[Path], n: int, where: str | os.PathLike) -> None:
+    """ExportNoRoom if n records of about the first record's size (+50 %) do not fit."""
+    from cdsim.io.errors import free_space
+
+    sizes = [p.stat().st_size for p in first]
+    need = int(1.5 * sum(sizes) * n)
+    free, limit = free_space(where)
+    if limit is not None and 1.5 * max(sizes) > limit:
+        why = f"a record's files reach {max(sizes) / 1e3:.0f} kB; the file size limit is "
+        why += f"{limit / 1e3:.0f} kB"
+    elif need > free:
+        why = f"{n} records need about {need / 1e6:.1f} MB; {free / 1e6:.1f} MB free"
+    else:
+        return
+    raise ExportNoRoom(
+        f"no room for the export: {why}; nothing was written (free some space, or export "
+        "fewer records with --records)"
+    )
 
 
 def _empty_contacts() -> pd.DataFrame:

@@ -19,7 +19,7 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
     name                         non-empty string                        R
     seed                         integer >= 0                            0
     gravity                      [gx, gy] m/s^2                          [0, 0]
-    density                      number > 0, kg/m^3                      R
+    density                      number in (0, 1e6], kg/m^3              R
     friction                     mapping                                 R
       grain_grain, grain_wall    number >= 0 (Coulomb coefficients)      R
     bodies | sample | initial    exactly one of the three                R
@@ -35,7 +35,7 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
       position                   [x, y] m                                R
       sides                      integer in [3, 32]; polygons only       R (polygon)
       angle                      rad                                     0
-      velocity                   [vx, vy] m/s                            [0, 0]
+      velocity                   [vx, vy] m/s, each within 1e4           [0, 0]
       omega                      rad/s                                   0
     sample                       mapping (generated sample; its four walls
                                  are named left, right, bottom, top)
@@ -57,9 +57,9 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
                                  sample (relative: to the config's folder)
       record                     last | integer (record index, < 0 from  last
                                  the end) | a stage name (its last record)
-      perturb                    number >= 0: each grain moved by this   0
-                                 x its diameter in a random direction
-                                 (seeded by seed): twins of one start
+      perturb                    number in [0, 0.1]: each grain moved   0
+                                 by this x its diameter in a random
+                                 direction (seeded by seed): twins
       wall_mass                  auto | number > 0, kg: auto keeps the   auto
                                  source run's wall masses
     solver                       mapping                                 R
@@ -96,7 +96,7 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
                                  kind (R) and every (integer >= 1, overrides
                                  output.every for the stage; -)
       kind: free                 duration: number > 0, s                 R
-      kind: isotropic            confining_stress: number > 0, Pa        R
+      kind: isotropic            confining_stress: (0, 1e12] Pa          R
         (sample or initial)           max_duration: number > 0, s             20.0
                                  strain_rate: number > 0, 1/s, rate of   auto
                                    the homothetic first phase (auto:
@@ -120,8 +120,8 @@ Schema (R: required; otherwise the default; ``-``: optional, none)::
                                    checks: integer >= 1, consecutive     10
                                      checks the criteria must hold
                                    check_every: integer >= 1, steps      50
-      kind: biaxial              confining_stress: number > 0, Pa        R
-        (sample or initial)          velocity: number > 0, m/s (top wall     0.01
+      kind: biaxial              confining_stress: (0, 1e12] Pa          R
+        (sample or initial)          velocity: (0, 1e4] m/s (top wall        0.01
                                    moves down)
                                  until: exactly one of eq, e1 (strains   R
                                    > 0) or duration (s > 0)
@@ -207,6 +207,12 @@ MAX_STAGE_STEPS = 10**9  # time steps a stage may be bounded by (duration / dt)
 MAX_YAML_DEPTH = 64  # nested YAML collections (the shipped configs: 4)
 MAX_YAML_VALUES = 1_000_000  # YAML nodes once aliases are expanded (a 'billion laughs')
 MAX_YAML_INT_DIGITS = 100  # digits of an integer literal (19 fit in 64 bits)
+# physical ranges: beyond them products such as m v^2 or stress x length overflow long
+# before the values themselves do (tests/test_hostile_sweep.py)
+MAX_DENSITY = 1e6  # kg/m^3 (the densest solids: about 2.3e4)
+MAX_STRESS = 1e12  # Pa (the strongest solids yield below 1e11)
+MAX_SPEED = 1e4  # m/s, of a grain, a wall or a stage's loading
+MAX_PERTURB = 0.1  # x grain diameter: twins of one start; more makes another packing
 PREVIEW_CHARS = 60  # longest preview of a bad value in an error message
 
 
@@ -613,6 +619,33 @@ _POSITIVE = _number(0.0, lo_open=True)
 _NON_NEGATIVE = _number(0.0)
 _ANY_NUMBER = _number()
 _COUNT = _integer(1)
+
+
+def _capped(check: _Check, cap: float, why: str) -> _Check:
+    """``check``, and |value| (each component of a vector) at most ``cap``: beyond it the
+    message says ``why``."""
+
+    def convert(value: Any) -> Any:
+        x = check.convert(value)
+        if any(abs(c) > cap for c in (x if isinstance(x, tuple) else (x,))):
+            raise _Reject(f"must be {check.expects}, got {_describe(value)}: {why}")
+        return x
+
+    return _Check(check.expects, convert)
+
+
+_VELOCITY = _capped(_VECTOR, MAX_SPEED, f"a speed above {MAX_SPEED:g} m/s overflows the "
+                    "kinetic energy and the contact impulses")  # fmt: skip
+_DENSITY = _capped(_POSITIVE, MAX_DENSITY, f"at most {MAX_DENSITY:g} kg/m^3 (the densest "
+                   "solids are about 2.3e4); beyond, masses and energies overflow")  # fmt: skip
+_STRESS = _capped(_POSITIVE, MAX_STRESS, f"at most {MAX_STRESS:g} Pa (every solid yields "
+                  "below 1e11); beyond, wall forces and energies overflow")  # fmt: skip
+_SPEED = _capped(_POSITIVE, MAX_SPEED, f"at most {MAX_SPEED:g} m/s; beyond, the kinetic "
+                 "energy and the contact impulses overflow")  # fmt: skip
+_PERTURB = _capped(_NON_NEGATIVE, MAX_PERTURB, f"at most {MAX_PERTURB:g} (x grain diameter, "
+                   "twins of one start); a larger move makes another packing")  # fmt: skip
+
+
 _SAMPLE_COUNT = _integer(
     1,
     cap=MAX_SAMPLE_COUNT,
@@ -731,7 +764,7 @@ def _parse_drive(value: Any, path: str) -> Drive:
             f"got {', '.join(given) if given else 'neither'}",
         )
     if given[0] == "velocity":
-        return Drive(velocity=s.get("velocity", _VECTOR))
+        return Drive(velocity=s.get("velocity", _VELOCITY))
     return Drive(force=s.get("force", _ANY_NUMBER))
 
 
@@ -810,7 +843,7 @@ def _parse_bodies(value: Any, walls: tuple[WallSpec, ...]) -> tuple[BodySpec, ..
             diameter=s.get("diameter", _POSITIVE),
             position=s.get("position", _VECTOR),
             angle=s.get("angle", _ANY_NUMBER, DEFAULT_BODY_ANGLE),
-            velocity=s.get("velocity", _VECTOR, DEFAULT_BODY_VELOCITY),
+            velocity=s.get("velocity", _VELOCITY, DEFAULT_BODY_VELOCITY),
             omega=s.get("omega", _ANY_NUMBER, DEFAULT_BODY_OMEGA),
         )
         for w, wall in enumerate(walls):
@@ -893,7 +926,7 @@ def _parse_initial(value: Any) -> InitialSpec:
     return InitialSpec(
         run=s.get("run", _STRING),
         record=s.get("record", _RECORD, "last"),
-        perturb=s.get("perturb", _NON_NEGATIVE, 0.0),
+        perturb=s.get("perturb", _PERTURB, 0.0),
         wall_mass=s.get("wall_mass", _WALL_MASS, None),
     )
 
@@ -990,7 +1023,7 @@ def _parse_stage(item: Any, path: str, generated: bool) -> StageSpec:
     if kind == "isotropic":
         return IsotropicStage(
             name,
-            confining_stress=s.get("confining_stress", _POSITIVE),
+            confining_stress=s.get("confining_stress", _STRESS),
             max_duration=s.get("max_duration", _POSITIVE, DEFAULT_ISOTROPIC_MAX_DURATION),
             strain_rate=s.get("strain_rate", _POSITIVE, None),
             relaxation_time=s.get("relaxation_time", _NON_NEGATIVE, DEFAULT_RELAXATION_TIME),
@@ -1004,8 +1037,8 @@ def _parse_stage(item: Any, path: str, generated: bool) -> StageSpec:
         )
     return BiaxialStage(
         name,
-        confining_stress=s.get("confining_stress", _POSITIVE),
-        velocity=s.get("velocity", _POSITIVE, DEFAULT_BIAXIAL_VELOCITY),
+        confining_stress=s.get("confining_stress", _STRESS),
+        velocity=s.get("velocity", _SPEED, DEFAULT_BIAXIAL_VELOCITY),
         max_duration=s.get("max_duration", _POSITIVE, None),
         until=_parse_biaxial_until(s),
         every=every,
@@ -1167,7 +1200,7 @@ def parse_config(data: Any, text: str = "", *, source: str = "") -> Config:
     name = top.get("name", _STRING)
     seed = top.get("seed", _integer(0), DEFAULT_SEED)
     gravity = top.get("gravity", _VECTOR, DEFAULT_GRAVITY)
-    density = top.get("density", _POSITIVE)
+    density = top.get("density", _DENSITY)
     friction = _parse_friction(top)
 
     has_bodies, has_sample, has_initial = "bodies" in data, "sample" in data, "initial" in data

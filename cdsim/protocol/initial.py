@@ -18,13 +18,21 @@ apply from the first step on.
 
 The run file of such a run records where it started in ``meta["initial"]``: the
 source path, the sha256 of its bytes (:func:`file_sha256`, computed once when the run
-begins, not on a resume or a check), its config hash, the record index, its step, time
-and stage, and the perturbation.
+begins), its config hash, the record index, its step, time and stage, the
+perturbation, and ``warnings``: what the start is not (:func:`source_warnings`: a
+record in the middle of its stage, or at the end of a stage stopped at its
+``max_duration``, so not in equilibrium; a source run its writer did not close).
+``cdsim run`` prints them in the run's summary (``--strict`` fails on them). A source
+still being written (its writer's lock held) is refused (ConfigError). A resume
+checks the source's sha256 against the one recorded (:func:`check_source_unchanged`)
+and refuses a source that changed: the run would continue from other grains.
+Tests: tests/test_initial.py, tests/test_hostile_sweep.py.
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -56,6 +64,107 @@ def file_sha256(path: Path, chunk: int = 1 << 22) -> str:
         while block := f.read(chunk):
             h.update(block)
     return h.hexdigest()
+
+
+def _being_written(path: Path) -> bool:
+    """Whether a live writer holds the run file's lock (cdsim.io.journal's lock file)."""
+    lock = path.with_name(f".{path.name}.lock")
+    try:
+        import fcntl
+    except ImportError:  # no writer can have run here
+        return False
+    try:
+        fd = os.open(lock, os.O_RDONLY)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except OSError:
+        return True
+    finally:
+        os.close(fd)
+    return False
+
+
+def source_warnings(run, k: int) -> list[str]:  # noqa: ANN001
+    """What record k of the source run is not, as one-line warnings (empty: a clean start).
+
+    A record in the middle of its stage (not the stage's last record: the packing is
+    moving, not in equilibrium); the last record of a stage that stopped at its
+    ``max_duration`` (short of its own criterion: for a compaction, not in equilibrium);
+    a source file its writer did not close (killed: its later records are missing).
+    """
+    from cdsim.io.journal import journal_path
+
+    out = []
+    steps = run.steps
+    stage = str(steps["stage"].iloc[k])
+    reason = str(steps["end_reason"].iloc[k]) if "end_reason" in steps else None
+    same = np.flatnonzero(steps["stage"].to_numpy().astype(str) == stage)
+    where = f"initial: record {k} of {run.path} (stage {stage!r})"
+    if k != int(same[-1]) or reason == "":
+        out.append(
+            f"{where} is in the middle of its stage, not at its end: the packing was moving "
+            "(not in equilibrium) when this run started from it"
+        )
+    elif reason == "max_duration reached":
+        out.append(
+            f"{where} is the end of a stage stopped at its max_duration, short of its own "
+            "criterion: the packing this run started from is not in equilibrium"
+        )
+    if journal_path(Path(run.path)).exists():
+        out.append(
+            f"initial: {run.path} was not closed by its writer (killed): its run is "
+            "incomplete; this run started from one of the records it kept"
+        )
+    return out
+
+
+def check_source_unchanged(config: Config, recorded: dict | None) -> None:
+    """Refuse (ConfigError on initial.run) a source whose sha256 is not the recorded one.
+
+    ``recorded``: the run file's ``meta["initial"]`` (None or without a sha256: nothing to
+    check). A resume restores the run's own state, but the grains (shapes, diameters) and
+    the wall masses come from the source: a replaced source would mix two packings.
+    """
+    if config.initial is None or not recorded or not recorded.get("sha256"):
+        return
+    path = config.initial_path
+    if path is None or not path.is_file():
+        raise ConfigError("initial.run", f"no such run file: {path} (the run started from it)")
+    now = file_sha256(path)
+    if now != recorded["sha256"]:
+        raise ConfigError(
+            "initial.run",
+            f"{path} changed since this run started from it (sha256 {now[:12]}..., the run "
+            f"file recorded {recorded['sha256'][:12]}...): restore that file, or start a new "
+            "run with --force",
+        )
+
+
+def probe_source(path: Path, record: int | str = "last") -> str | None:
+    """Why a run file cannot be started from at ``record`` (one line naming the key), or None.
+
+    What :func:`load_initial` checks first, without reading the record's state: the file
+    exists, is not being written, is a run file with that record, of a generated box.
+    """
+    from cdsim.io import RunFileError, read_run
+
+    if not path.is_file():
+        return f"initial.run: no such run file: {path}"
+    if _being_written(path):
+        return f"initial.run: {path} is being written by another process (its run has not ended)"
+    try:
+        with read_run(path) as run:
+            _record_index(run, record)
+            names = tuple(run.static["wall_name"].astype(str).tolist())
+    except RunFileError as exc:
+        return f"initial.run: {exc}"
+    except ConfigError as exc:
+        return str(exc)
+    if names != BOX_WALL_NAMES:
+        return f"initial.run: {path}: its walls are not a generated box; it cannot be started from"
+    return None
 
 
 def _record_index(run, record: int | str) -> int:  # noqa: ANN001
@@ -104,6 +213,12 @@ def load_initial(config: Config) -> InitialStart:
         raise ValueError("the config has no initial key")
     if not path.is_file():
         raise ConfigError("initial.run", f"no such run file: {path}")
+    if _being_written(path):
+        raise ConfigError(
+            "initial.run",
+            f"{path} is being written by another process (its run has not ended): wait "
+            "for it to end, then start from it",
+        )
     try:
         with read_run(path) as run:
             k = _record_index(run, spec.record)
@@ -138,6 +253,7 @@ def load_initial(config: Config) -> InitialStart:
                     "time": float(row["time"]),
                     "stage": str(row["stage"]),
                     "perturb": spec.perturb,
+                    "warnings": source_warnings(run, k),
                 },
             )
     except RunFileError as exc:
