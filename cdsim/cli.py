@@ -135,7 +135,7 @@ def _guarded(fn: Callable) -> Callable:
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
-        _LEFT["text"] = "nothing was written"
+        _LEFT.update(text="nothing was written", where="")
         try:
             return fn(*args, **kwargs)
         except KeyboardInterrupt as e:
@@ -154,7 +154,7 @@ def _guarded(fn: Callable) -> Callable:
 def _os_error(e: OSError, what: str = "") -> None:
     from cdsim.io import is_space_error
 
-    where = f"{e.filename}: " if getattr(e, "filename", None) else ""
+    where = f"{e.filename}: " if getattr(e, "filename", None) else _LEFT.get("where", "")
     why = e.strerror or _one_line(str(e))
     if is_space_error(e):
         _say(f"error: {what}{where}{why}: no room (the disk is full, or a quota or the file "
@@ -598,10 +598,13 @@ def sweep(sweepfile: str, out: str | None, scheduler: str | None, workers: int |
         f"the complete members are kept ({outdir}/manifest.csv); continue with: {again} "
         "(complete members are skipped, the others resume)"
     )
+    kept = _LEFT["text"]
+    _LEFT["text"] = "nothing was written"  # until the manifest is there
+    _LEFT["where"] = f"{outdir}: "
     try:
         rows = run_sweep(
             sw, outdir, scheduler=scheduler, workers=workers, skip_invalid=skip_invalid,
-            say=lambda t: click.echo(t, err=True),
+            say=lambda t: click.echo(t, err=True), ready=lambda: _LEFT.update(text=kept),
         )  # fmt: skip
     except SweepError as e:
         click.echo(f"error: {sweepfile}: {e}", err=True)
@@ -717,7 +720,7 @@ def movie(runfile: str, out: str | None, stage: str | None, every: int, fps: flo
             made = [d for d in target.parents if not d.exists()]
             written = make_movie(r, target, stage=name, every=every, fps=fps, dpi=dpi,
                                  force=force)  # fmt: skip
-    except (RunFileError, MovieError, FileNotFoundError) as e:
+    except (RunFileError, MovieError) as e:
         _remove_empty(made)
         click.echo(f"error: {e}", err=True)
         sys.exit(2)

@@ -704,11 +704,13 @@ def run_sweep(
     workers: int | None = None,
     skip_invalid: bool = False,
     say: Callable[[str], None] = print,
+    ready: Callable[[], None] | None = None,
 ) -> dict[str, dict]:
     """Run every member that is not complete; returns the manifest rows by member.
 
     Complete members (manifest and run file) are skipped; the others are submitted
-    to the Dask cluster, and the manifest is rewritten as each one ends.
+    to the Dask cluster, and the manifest is rewritten as each one ends. ``ready`` is
+    called once the manifest is written (from then on a stopped sweep is resumable).
     """
     from cdsim.io.journal import _acquire_lock, _LockHeld, _release_lock
 
@@ -728,7 +730,7 @@ def run_sweep(
         ) from None  # fmt: skip
     fresh = out in made  # this sweep made the directory: a failure before the manifest
     try:  # exists removes it (nothing half-done)
-        return _run_sweep(sweep, out, scheduler, workers, skip_invalid, say)
+        return _run_sweep(sweep, out, scheduler, workers, skip_invalid, say, ready)
     except BaseException:
         if fresh and not (out / "manifest.csv").exists():
             import shutil
@@ -748,12 +750,15 @@ def run_sweep(
 
 
 def _run_sweep(sweep: Sweep, out: Path, scheduler: str | None, workers: int | None,
-               skip_invalid: bool, say: Callable[[str], None]) -> dict[str, dict]:  # fmt: skip
+               skip_invalid: bool, say: Callable[[str], None],
+               ready: Callable[[], None] | None = None) -> dict[str, dict]:  # fmt: skip
     from dask.distributed import as_completed
 
     from .run import fmt_seconds
 
     rows = prepare(sweep, out, skip_invalid=skip_invalid)
+    if ready is not None:  # the manifest is written: what a stop leaves is resumable
+        ready()
     hashes = _read_info(out).get("initial_sha256") or {}
     sources = {str((out / rel).resolve()): sha for rel, sha in hashes.items()}
     # replica-major: every setting gets its first replica before any gets a second, so a

@@ -559,3 +559,31 @@ def test_an_oserror_that_means_no_room_is_recognised():
 
     assert is_space_error(OSError(errno.ENOSPC, "No space left on device"))
     assert not is_space_error(OSError(errno.EACCES, "Permission denied"))
+
+
+def test_an_interrupted_movie_exits_130_and_leaves_nothing(prep, tmp_path, monkeypatch):
+    """A signal while the frames are drawn: the GIF writer's finish then failed on its
+    missing frames (IndexError, exit 1 with a traceback); the signal is what is reported."""
+    from matplotlib import animation
+
+    shutil.copy(prep / "prep.h5", tmp_path / "prep.h5")
+    calls = []
+
+    def grab(self, **kw) -> None:  # noqa: ANN001, ANN003
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(animation.PillowWriter, "grab_frame", grab)
+    monkeypatch.chdir(tmp_path)
+    rc, err = _cli("movie", "prep.h5", "--stage", "compaction", "-o", "sub/m.gif")
+    assert rc == 130 and "interrupted (SIGINT): nothing was written" in err
+    assert "Traceback" not in err and _tree(tmp_path) == ["prep.h5"]
+
+
+def test_a_movie_into_a_place_that_cannot_be_written_is_one_line(prep, tmp_path, monkeypatch):
+    shutil.copy(prep / "prep.h5", tmp_path / "prep.h5")
+    monkeypatch.chdir(tmp_path)
+    rc, err = _cli("movie", "prep.h5", "--stage", "compaction", "-o", "/proc/cdsim-x/m.gif")
+    assert rc == 2 and "/proc/cdsim-x" in _one_error(err)
+    assert "warn" not in err

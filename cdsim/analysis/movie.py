@@ -88,6 +88,7 @@ def make_movie(
     if out.exists() and not force:
         raise MovieError(f"{out} exists; use --force to overwrite")
     name, recs = movie_records(run, stage, every)
+    out.parent.mkdir(parents=True, exist_ok=True)  # before any figure: an error leaves none
     cv = analysis.curves(run)
     rows = [cv.iloc[k] for k in recs]
     contacts = [analysis.grain_contacts(run.contacts(k)) for k in recs]
@@ -138,7 +139,6 @@ def make_movie(
         writer: Any = animation.PillowWriter(fps=fps)
     else:
         writer = animation.FFMpegWriter(fps=fps)
-    out.parent.mkdir(parents=True, exist_ok=True)
     suffix = out.suffix
 
     def write(tmp: str) -> None:
@@ -146,6 +146,15 @@ def make_movie(
         try:
             anim.save(named, writer=writer, dpi=dpi)
             os.replace(named, tmp)
+        except Exception as exc:
+            # a signal (KeyboardInterrupt) while the frames are drawn makes the writer's
+            # finish fail on its missing frames (an IndexError): the signal is what happened
+            cause: BaseException | None = exc
+            while cause is not None:
+                if isinstance(cause, KeyboardInterrupt):
+                    raise cause from None
+                cause = cause.__context__
+            raise
         finally:
             if os.path.exists(named):
                 os.unlink(named)
