@@ -53,7 +53,8 @@ def _is_command() -> bool:
     return parent_process() is None
 
 
-if _is_command():
+_COMMAND = _is_command()
+if _COMMAND:
     for _sig in _STOP:  # until main() runs: no traceback from a Ctrl-C during the imports
         if signal.getsignal(_sig) in (signal.default_int_handler, signal.SIG_DFL):
             signal.signal(_sig, _quit_starting)
@@ -95,15 +96,40 @@ class _Group(click.Group):
             return super().main(args, prog_name, complete_var, standalone_mode, **extra)
         old = {}
         _STOPPED["signum"] = 0
-        for sig in _STOP[1:]:  # SIGTERM, SIGHUP (SIGINT raises KeyboardInterrupt already)
+        for sig in _STOP:  # each a KeyboardInterrupt that remembers its signal
             with contextlib.suppress(ValueError):  # not the main thread
                 old[sig] = signal.signal(sig, _stop_now)
         try:
+            code = self._run_main(args, prog_name, complete_var, **extra)
+        except SystemExit as e:
+            code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+        finally:
+            if _COMMAND:  # the command has ended (its outputs are whole, or none): a signal
+                for sig in old:  # now must not kill it by the default action while Python
+                    signal.signal(sig, signal.SIG_IGN)  # finalizes, without a word
+            else:
+                for sig, handler in old.items():
+                    with contextlib.suppress(ValueError, TypeError):
+                        signal.signal(sig, handler)
+        if _COMMAND:
+            for stream in (sys.stdout, sys.stderr):
+                with contextlib.suppress(OSError, ValueError):
+                    stream.flush()
+            os._exit(code)  # every output is closed: nothing is left for the finalization
+        sys.exit(code)
+
+    def _run_main(self, args, prog_name, complete_var, **extra) -> int:  # noqa: ANN001, ANN003
+        try:
             rc = super().main(args, prog_name, complete_var, False, **extra)
+            if _STOPPED["signum"]:  # raised where Python swallows it (a __del__): the command
+                signum = _STOPPED["signum"]  # went on to its end
+                _say(f"interrupted ({signal.Signals(signum).name}) as the command ended: "
+                     f"{_LEFT['text']}")  # fmt: skip
+                return 128 + signum
         except click.exceptions.Abort as e:  # a KeyboardInterrupt outside a command's guard
             signum = getattr(e.__cause__, "signum", signal.SIGINT)
             _say(f"interrupted ({signal.Signals(signum).name}): {_LEFT['text']}")
-            sys.exit(128 + signum)
+            return 128 + signum
         except click.ClickException as e:
             ctx = getattr(e, "ctx", None)
             where = f"{ctx.command_path}: " if ctx is not None else ""
@@ -111,12 +137,8 @@ class _Group(click.Group):
             if not isinstance(e, click.UsageError):
                 hint = ""
             _say(f"error: {where}{_one_line(e.format_message())}{hint}")
-            sys.exit(e.exit_code)
-        finally:
-            for sig, handler in old.items():
-                with contextlib.suppress(ValueError, TypeError):
-                    signal.signal(sig, handler)
-        sys.exit(rc if isinstance(rc, int) else 0)
+            return e.exit_code
+        return rc if isinstance(rc, int) else 0
 
 
 def _say(text: str) -> None:
@@ -190,7 +212,7 @@ class _Staged:
             self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.outdir.name}.partial-",
                                              dir=self.outdir.parent))  # fmt: skip
         except OSError as e:
-            _remove_empty(self.made)
+            _remove_empty([d for d in self.made if d.exists()])
             _os_error(e, "cannot write here: ")
         return self
 
@@ -216,7 +238,7 @@ class _Staged:
     def __exit__(self, *exc) -> None:
         if not self.done and self.tmp is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
-            _remove_empty(self.made)
+            _remove_empty([d for d in self.made if d.exists()])
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
@@ -307,11 +329,13 @@ _STOPPED = {"signum": 0}
 
 
 def _stop_now(signum, frame) -> None:  # noqa: ANN001
-    """SIGTERM, SIGHUP: a KeyboardInterrupt carrying the signal; a second one while the
-    command cleans up after the first is ignored (SIGKILL still ends it)."""
-    if _STOPPED["signum"]:
+    """SIGINT, SIGTERM, SIGHUP: a KeyboardInterrupt carrying the signal (remembered, in
+    case Python swallows it: one raised inside a ``__del__`` is only printed). A second
+    SIGTERM or SIGHUP while the command cleans up after the first is ignored (SIGKILL
+    still ends it); every Ctrl-C raises."""
+    if _STOPPED["signum"] and signum != signal.SIGINT:
         return
-    _STOPPED["signum"] = signum
+    _STOPPED["signum"] = _STOPPED["signum"] or signum
     raise _StopSignal(signum)
 
 

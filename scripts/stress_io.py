@@ -635,16 +635,21 @@ def new_surfaces(work: Path, ref: Path, add) -> None:  # noqa: ANN001
                 else (lambda: any(p.name.startswith(".o.gif.") for p in d.iterdir())),
                 sig,
             )
-            if msg.startswith("(ended before"):  # too quick to catch: not a case
-                shutil.rmtree(target, ignore_errors=True) if target.is_dir() else target.unlink(
-                    missing_ok=True
+            done = target.exists()
+            if done:  # the outputs were in place when the signal came: they must be whole
+                shutil.rmtree(target) if target.is_dir() else target.unlink()
+            if msg.startswith("(ended before") or (done and rc == 0):
+                continue  # the command had ended when the signal came: not a case
+            note = ""
+            if done:
+                note = "; the outputs were complete" + (
+                    "" if "complete" in msg else ", the message does not say so: MISSING"
                 )
-                continue
             add(
                 f"{signal.Signals(sig).name} while it writes",
                 rc,
                 msg,
-                leftover(d, before),
+                leftover(d, before) + note,
                 command=command,
                 expect=128 + sig,
                 stderr=err,
@@ -798,8 +803,9 @@ def main() -> None:
             before = digest(t, j)
             rc, msg, sec = cdsim("analyze", "t.h5", "-o", "an", cwd=d)
             err = LAST_STDERR["text"]
-            rc2, _, sec2 = cdsim("run", "scene.yaml", "-o", "t.h5", "--resume", cwd=d)
-            err += LAST_STDERR["text"]
+            rc2, msg2, sec2 = cdsim("run", "scene.yaml", "-o", "t.h5", "--resume", cwd=d)
+            if verdict(rc2, 2, msg2, "", LAST_STDERR["text"]) != "held":  # judged apart
+                err += "\nerror: run --resume: " + verdict(rc2, 2, msg2, "", LAST_STDERR["text"])
             same = digest(t, j) == before and not (d / "an").exists()
             add(
                 f"{label}: analyze, run --resume",

@@ -99,7 +99,7 @@ def _closed_with(path: Path, n: int) -> None:
 def test_a_collapsing_box_says_so_and_names_the_keys(tmp_path):
     def edit(d: dict) -> None:
         d["sample"]["wall_mass"] = 1e-300
-        d["stages"][0].update(strain_rate=1e6, confining_stress=1e300)
+        d["stages"][0].update(strain_rate=1e6, confining_stress=1e12)
         d["stages"][1]["velocity"] = 100.0
 
     cfg = _config(tmp_path, BOX, edit)
