@@ -95,6 +95,7 @@ class _Group(click.Group):
         if not standalone_mode:
             return super().main(args, prog_name, complete_var, standalone_mode, **extra)
         old = {}
+        _STOPPED.clear()
         _STOPPED["signum"] = 0
         for sig in _STOP:  # each a KeyboardInterrupt that remembers its signal
             with contextlib.suppress(ValueError):  # not the main thread
@@ -333,10 +334,28 @@ def _stop_now(signum, frame) -> None:  # noqa: ANN001
     case Python swallows it: one raised inside a ``__del__`` is only printed). A second
     SIGTERM or SIGHUP while the command cleans up after the first is ignored (SIGKILL
     still ends it); every Ctrl-C raises."""
-    if _STOPPED["signum"] and signum != signal.SIGINT:
+    if _in_finalizer(frame):  # Python would only print it: the same signal again, later
+        import threading
+
+        _STOPPED["signum"] = _STOPPED["signum"] or signum
+        _STOPPED["again"] = signum
+        again = threading.Timer(0.05, os.kill, (os.getpid(), signum))
+        again.daemon = True
+        again.start()
+        return
+    if _STOPPED["signum"] and signum != signal.SIGINT and _STOPPED.pop("again", 0) != signum:
         return
     _STOPPED["signum"] = _STOPPED["signum"] or signum
     raise _StopSignal(signum)
+
+
+def _in_finalizer(frame, depth: int = 64) -> bool:  # noqa: ANN001
+    """Whether the interrupted code runs inside a ``__del__`` (where an exception is lost)."""
+    while frame is not None and depth > 0:
+        if frame.f_code.co_name == "__del__":
+            return True
+        frame, depth = frame.f_back, depth - 1
+    return False
 
 
 def _run(config: str, out: str | None, resume: bool, force: bool, quiet: bool,
@@ -744,6 +763,7 @@ def movie(runfile: str, out: str | None, stage: str | None, every: int, fps: flo
             made = [d for d in target.parents if not d.exists()]
             written = make_movie(r, target, stage=name, every=every, fps=fps, dpi=dpi,
                                  force=force)  # fmt: skip
+            _LEFT["text"] = f"{written} is complete"
     except (RunFileError, MovieError) as e:
         _remove_empty(made)
         click.echo(f"error: {e}", err=True)

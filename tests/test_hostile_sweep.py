@@ -587,3 +587,29 @@ def test_a_movie_into_a_place_that_cannot_be_written_is_one_line(prep, tmp_path,
     rc, err = _cli("movie", "prep.h5", "--stage", "compaction", "-o", "/proc/cdsim-x/m.gif")
     assert rc == 2 and "/proc/cdsim-x" in _one_error(err)
     assert "warn" not in err
+
+
+def test_a_signal_that_lands_in_a_finalizer_still_stops_the_command(prep, tmp_path, monkeypatch):
+    """Python only prints an exception raised in a __del__ (the command then ran to its end
+    and exited 0, or 143 without a word): the signal is delivered again once out of it."""
+    import cdsim.analysis as analysis
+
+    shutil.copy(prep / "prep.h5", tmp_path / "prep.h5")
+    real = analysis.analyze_run
+
+    class Dropped:
+        def __del__(self) -> None:
+            os.kill(os.getpid(), signal.SIGTERM)
+            for _ in range(1000):  # the handler runs here, inside __del__
+                pass
+
+    def slow(run, out, *a, **k):  # noqa: ANN001, ANN002, ANN003, ANN202
+        Dropped()
+        time.sleep(1.0)  # the signal again, 50 ms later: out of the finalizer
+        return real(run, out, *a, **k)
+
+    monkeypatch.setattr(analysis, "analyze_run", slow)
+    monkeypatch.chdir(tmp_path)
+    rc, err = _cli("analyze", "prep.h5")
+    assert rc == 143 and "interrupted (SIGTERM): nothing was written" in err
+    assert "Exception ignored" not in err and _tree(tmp_path) == ["prep.h5"]
