@@ -47,7 +47,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-RESIDUAL_EQ_FROM = 0.25
+from cdsim.analysis.run_curves import RESIDUAL_EQ_MIN
+
+# the residual window: the one cdsim analyze's summary table averages over (its "residual"
+# row); figures 3 and 6 show instead the record nearest eq = 0.3 and say so in their titles
+RESIDUAL_EQ_FROM = RESIDUAL_EQ_MIN
 EQ_STEP = 0.005
 # residual-state measures: every numeric curves.csv column but these bookkeeping ones
 NOT_MEASURES = (
