@@ -271,14 +271,20 @@ def apgd(P: Problem, r0: np.ndarray, power_iterations: int = 30, safety: float =
 
 
 def nncg(P: Problem, r0: np.ndarray, omega: float = 1.0, symmetric: bool = False,
-         polak_ribiere: bool = False):  # fmt: skip
+         polak_ribiere: bool = False, weighted: bool = False):  # fmt: skip
     """NNCG (Silcowitz, Niebe and Erleben 2010) over NLGS sweeps.
 
     x_{k+1} = PGS(x_k) (symmetric: a forward and a backward pass), g_k = x_k - x_{k+1},
     beta = |g_k|^2 / |g_{k-1}|^2 (Fletcher-Reeves; polak_ribiere: max(0, g_k.(g_k -
     g_{k-1})) / |g_{k-1}|^2); beta > 1 restarts (p = 0), else x_{k+1} += beta p and
-    p = beta p - g_k.
+    p = beta p - g_k. weighted: the norms weigh each point's change by its diagonal block
+    (|g|^2 = sum (W_nn g_n)^2 + (W_tt g_t)^2: the engine's quad-norm terms, which its
+    sweep sums anyway).
     """
+    wgt = np.repeat(P.wnn, 2) ** 2
+    wgt[1::2] = P.wtt**2
+    if not weighted:
+        wgt[:] = 1.0
     x = r0.copy()
     work = 0.0
 
@@ -295,15 +301,15 @@ def nncg(P: Problem, r0: np.ndarray, omega: float = 1.0, symmetric: bool = False
     grad = x_prev - x
     grad_prev = grad
     p = -grad
-    g2 = float(grad @ grad)
+    g2 = float(grad @ (wgt * grad))
     yield work, x
     while True:
         x_prev = x.copy()
         pgs(x)
         grad = x_prev - x
-        g2_new = float(grad @ grad)
+        g2_new = float(grad @ (wgt * grad))
         if polak_ribiere:
-            beta = max(0.0, float(grad @ (grad - grad_prev))) / g2 if g2 > 0.0 else 0.0
+            beta = max(0.0, float(grad @ (wgt * (grad - grad_prev)))) / g2 if g2 > 0.0 else 0.0
         else:
             beta = g2_new / g2 if g2 > 0.0 else 0.0
         grad_prev = grad
@@ -385,6 +391,7 @@ METHODS = {
     "nncg": lambda P, r0: nncg(P, r0),
     "nncg-symmetric": lambda P, r0: nncg(P, r0, symmetric=True),
     "nncg-relax1.3": lambda P, r0: nncg(P, r0, omega=1.3),
+    "nncg-w": lambda P, r0: nncg(P, r0, weighted=True),
     "pgs-sm": lambda P, r0: pgs_sm(P, r0),
 }
 

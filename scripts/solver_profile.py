@@ -60,6 +60,7 @@ def profile(paths: list[str], methods: list[str], max_work: float, ref_sweeps: i
             rows.append({
                 "problem": Path(path).stem, "shape": shape, "grains": n, "state": state,
                 "points": ctx["n_c"], "method": r["method"],
+                "work_3e-5": first_below(h, 3e-5)[0],
                 "work_1e-5": r["work_1e-05"], "work_1e-6": r["work_1e-06"],
                 "seconds_1e-5": r["seconds_1e-05"], "seconds_1e-6": r["seconds_1e-06"],
                 "nlgs_cap_residual": res_cap, "work_to_nlgs_cap": w_cap,
@@ -86,12 +87,14 @@ def _fmt(x: float, spec: str = ".0f") -> str:
 
 
 def markdown(df: pd.DataFrame) -> str:
-    out = ["| sample | state | points | method | work to 1e-5 | work to 1e-6 | work to NLGS's best "
-           "within 2000 (ratio) | residual at the budget | ms/work (lab) | wall force error | "
-           "q/p error |", "|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    out = ["| sample | state | points | method | work to 3e-5 | work to 1e-5 | work to 1e-6 | "
+           "work to NLGS's best within 2000 (ratio) | lowest residual (at work) | ms/work (lab) "
+           "| wall force error | q/p error |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for _, r in df.iterrows():
         out.append(
             f"| {r['shape']} {r['grains']} | {r['state']} | {r['points']} | {r['method']} | "
+            f"{_fmt(r.get('work_3e-5', math.nan))} | "
             f"{_fmt(r['work_1e-5'])} | {_fmt(r['work_1e-6'])} | {_fmt(r['work_to_nlgs_cap'])} "
             f"({_fmt(r['ratio_to_nlgs_cap'], '.2f')}) | {r['best_residual']:.2e} at "
             f"{r['best_work']:.0f} | {r['lab_ms_per_work']:.3f} | {r['force_error']:.1e} | "
@@ -136,9 +139,23 @@ def main() -> None:
     ap.add_argument("--floor", type=float, default=1e-7)
     ap.add_argument("--out", default="bench-results/solver-profile")
     ap.add_argument("--figures", default="docs/images/solver-profile")
+    ap.add_argument("--from-csv", action="store_true",
+                    help="table and figures from the CSVs of an earlier run (--out)")  # fmt: skip
     a = ap.parse_args()
-    df, hist = profile(a.problems, a.methods, a.max_work, a.ref_sweeps, a.floor)
     out = Path(a.out)
+    if a.from_csv:
+        df = pd.read_csv(f"{out}.csv")
+        hist = pd.read_csv(f"{out}-history.csv")
+        df["work_3e-5"] = [
+            first_below(hist[(hist.problem == r.problem) & (hist.method == r.method)][
+                ["work", "residual", "seconds"]].to_numpy(), 3e-5)[0]
+            for r in df.itertuples()
+        ]  # fmt: skip
+        for n in sorted(df["grains"].unique()):
+            figure(df, hist, Path(f"{a.figures}-{n}.png"), int(n))
+        print(markdown(df))
+        return
+    df, hist = profile(a.problems, a.methods, a.max_work, a.ref_sweeps, a.floor)
     out.parent.mkdir(parents=True, exist_ok=True)
     df.to_csv(f"{out}.csv", index=False)
     hist.to_csv(f"{out}-history.csv", index=False)
