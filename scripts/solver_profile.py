@@ -103,6 +103,27 @@ def markdown(df: pd.DataFrame) -> str:
     return "\n".join(out)
 
 
+def ensemble(df: pd.DataFrame) -> str:
+    """Per sample, state and method over several steps: how many reach 3e-5 within the
+    budget, the median work to it, and the median of each step's ratio to plain NLGS (a
+    step NLGS does not bring to 3e-5 has no ratio)."""
+    base = df[df["method"] == "nlgs"].set_index("problem")["work_3e-5"]
+    df = df.assign(ratio_3e5=df["work_3e-5"] / df["problem"].map(base))
+    out = ["| sample | state | method | steps | reaching 3e-5 | median work to 3e-5 | median "
+           "ratio to NLGS (3e-5) | median ratio to NLGS's best within 2000 | median lowest "
+           "residual |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    keys = ["shape", "grains", "state", "method"]
+    for (shape, n, state, m), g in df.groupby(keys, sort=False):
+        ok = g["work_3e-5"].notna()
+        out.append(
+            f"| {shape} {n} | {state} | {m} | {len(g)} | {int(ok.sum())} | "
+            f"{_fmt(g.loc[ok, 'work_3e-5'].median())} | {_fmt(g['ratio_3e5'].median(), '.2f')} | "
+            f"{_fmt(g['ratio_to_nlgs_cap'].median(), '.2f')} | "
+            f"{g['best_residual'].median():.2e} |"
+        )
+    return "\n".join(out)
+
+
 def figure(df: pd.DataFrame, hist: pd.DataFrame, path: Path, grains: int) -> None:
     import matplotlib
 
@@ -138,7 +159,8 @@ def main() -> None:
     ap.add_argument("--ref-sweeps", type=int, default=40000)
     ap.add_argument("--floor", type=float, default=1e-7)
     ap.add_argument("--out", default="bench-results/solver-profile")
-    ap.add_argument("--figures", default="docs/images/solver-profile")
+    ap.add_argument("--figures", default="docs/images/solver-profile",
+                    help="figure path prefix (none: no figure)")  # fmt: skip
     ap.add_argument("--from-csv", action="store_true",
                     help="table and figures from the CSVs of an earlier run (--out)")  # fmt: skip
     a = ap.parse_args()
@@ -154,11 +176,18 @@ def main() -> None:
         for n in sorted(df["grains"].unique()):
             figure(df, hist, Path(f"{a.figures}-{n}.png"), int(n))
         print(markdown(df))
+        print()
+        print(ensemble(df))
         return
     df, hist = profile(a.problems, a.methods, a.max_work, a.ref_sweeps, a.floor)
     out.parent.mkdir(parents=True, exist_ok=True)
     df.to_csv(f"{out}.csv", index=False)
     hist.to_csv(f"{out}-history.csv", index=False)
+    if a.figures == "none":
+        print(markdown(df))
+        print()
+        print(ensemble(df))
+        return
     for n in sorted(df["grains"].unique()):
         figure(df, hist, Path(f"{a.figures}-{n}.png"), int(n))
     print(markdown(df))

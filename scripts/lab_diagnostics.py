@@ -1,0 +1,99 @@
+"""Diagnostics of an exported step problem behind BENCHMARKS.md's "Solver convergence profiles".
+
+python scripts/lab_diagnostics.py trace PROBLEM.h5 --sweeps 40000
+    plain NLGS from the warm start: natural-map residual and the walls' q/p at
+    1, 10, 100, 300, 1000, 2000, 3000, 5000, 8000, 12000, 20000, 30000, 40000 sweeps
+python scripts/lab_diagnostics.py velocity PROBLEM.h5 --sweeps 2000 --ref-work 20000
+    the body velocities' error of NLGS after --sweeps against NNCG over omega = 1.3
+    sweeps after --ref-work (v - v_ref = M^-1 H (r - r_ref))
+python scripts/lab_diagnostics.py active-set PROBLEM.h5 --sweeps 200
+    PGS-SM's linear problem on the active set of the NLGS iterate after --sweeps: its
+    size and rank (dense SVD: small problems only), LSMR's relative residual after 50,
+    200 and 1000 iterations, and the natural map before and after the projected step
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+from scipy.sparse.linalg import lsmr
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import lab_methods as lm  # noqa: E402
+from export_problem import read_problem  # noqa: E402
+
+MARKS = (1, 10, 100, 300, 1000, 2000, 3000, 5000, 8000, 12000, 20000, 30000, 40000)
+
+
+def trace(p, P: lm.Problem, sweeps: int) -> None:
+    r = p.r0.copy()
+    n = 0
+    for m in (k for k in MARKS if k <= sweeps):
+        while n < m:
+            P.sweep(r)
+            n += 1
+        print(
+            f"{n:6d} sweeps: natural map {P.residual(r):.3e}, walls' q/p {p.wall_q_over_p(r):.5f}"
+        )
+
+
+def velocity(p, P: lm.Problem, sweeps: int, ref_work: float) -> None:
+    gen = lm.nncg(P, p.r0, omega=1.3)
+    work = 0.0
+    while work < ref_work:
+        work, x = next(gen)
+    ref = x.copy()
+    r = p.r0.copy()
+    for _ in range(sweeps):
+        P.sweep(r)
+    nb = p.H.shape[0] // 3
+    dv = p.inv_mass * (p.H @ (r - ref))
+    speed = np.hypot(dv[0 : 3 * nb : 3], dv[1 : 3 * nb : 3])
+    print(f"reference (NNCG(1.3), work {work:.0f}): natural map {P.residual(ref):.3e}; NLGS "
+          f"after {sweeps}: {P.residual(r):.3e}")  # fmt: skip
+    print(f"body velocity error: rms {np.sqrt(np.mean(speed**2)):.3e} m/s, max {speed.max():.3e}"
+          f" m/s; force-driven walls' velocity error {dv[3 * nb :]} m/s")  # fmt: skip
+
+
+def active_set(p, P: lm.Problem, sweeps: int) -> None:
+    r = p.r0.copy()
+    for _ in range(sweeps):
+        P.sweep(r)
+    A, C, rows, counts = lm._active_set_system(P, r)
+    b = -(P.W[rows] @ r + P.q[rows])
+    print(f"after {sweeps} sweeps: natural map {P.residual(r):.3e}; open {counts[0]}, stick "
+          f"{counts[1]}, slide {counts[2]}; system {A.shape[0]} x {A.shape[1]}")  # fmt: skip
+    if A.shape[0] <= 4000:
+        s = np.linalg.svd(A.toarray(), compute_uv=False)
+        print(f"rank {(s > s[0] * 1e-12).sum()} (singular values above 1e-12 of the largest)")
+    for it in (50, 200, 1000):
+        d = lsmr(A, b, atol=1e-14, btol=1e-14, maxiter=it)[0]
+        trial = P.project(r + C @ d)
+        print(f"LSMR {it:4d} iterations: relative residual "
+              f"{np.linalg.norm(A @ d - b) / np.linalg.norm(b):.3f}; natural map of the "
+              f"projected step {P.residual(trial):.3e}")  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("what", choices=("trace", "velocity", "active-set"))
+    ap.add_argument("problem")
+    ap.add_argument("--sweeps", type=int, default=2000)
+    ap.add_argument("--ref-work", type=float, default=20000)
+    a = ap.parse_args()
+    p, _, _ = read_problem(a.problem)
+    P = lm.Problem(p)
+    if a.what == "trace":
+        trace(p, P, a.sweeps)
+    elif a.what == "velocity":
+        velocity(p, P, a.sweeps, a.ref_work)
+    else:
+        active_set(p, P, a.sweeps)
+
+
+if __name__ == "__main__":
+    main()
