@@ -60,6 +60,7 @@ def profile(paths: list[str], methods: list[str], max_work: float, ref_sweeps: i
             rows.append({
                 "problem": Path(path).stem, "shape": shape, "grains": n, "state": state,
                 "points": ctx["n_c"], "method": r["method"],
+                "work_3e-5": first_below(h, 3e-5)[0],
                 "work_1e-5": r["work_1e-05"], "work_1e-6": r["work_1e-06"],
                 "seconds_1e-5": r["seconds_1e-05"], "seconds_1e-6": r["seconds_1e-06"],
                 "nlgs_cap_residual": res_cap, "work_to_nlgs_cap": w_cap,
@@ -86,16 +87,39 @@ def _fmt(x: float, spec: str = ".0f") -> str:
 
 
 def markdown(df: pd.DataFrame) -> str:
-    out = ["| sample | state | points | method | work to 1e-5 | work to 1e-6 | work to NLGS's best "
-           "within 2000 (ratio) | residual at the budget | ms/work (lab) | wall force error | "
-           "q/p error |", "|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    out = ["| sample | state | points | method | work to 3e-5 | work to 1e-5 | work to 1e-6 | "
+           "work to NLGS's best within 2000 (ratio) | lowest residual (at work) | ms/work (lab) "
+           "| wall force error | q/p error |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for _, r in df.iterrows():
         out.append(
             f"| {r['shape']} {r['grains']} | {r['state']} | {r['points']} | {r['method']} | "
+            f"{_fmt(r.get('work_3e-5', math.nan))} | "
             f"{_fmt(r['work_1e-5'])} | {_fmt(r['work_1e-6'])} | {_fmt(r['work_to_nlgs_cap'])} "
             f"({_fmt(r['ratio_to_nlgs_cap'], '.2f')}) | {r['best_residual']:.2e} at "
             f"{r['best_work']:.0f} | {r['lab_ms_per_work']:.3f} | {r['force_error']:.1e} | "
             f"{r['qp_error']:+.4f} |"
+        )
+    return "\n".join(out)
+
+
+def ensemble(df: pd.DataFrame) -> str:
+    """Per sample, state and method over several steps: how many reach 3e-5 within the
+    budget, the median work to it, and the median of each step's ratio to plain NLGS (a
+    step NLGS does not bring to 3e-5 has no ratio)."""
+    base = df[df["method"] == "nlgs"].set_index("problem")["work_3e-5"]
+    df = df.assign(ratio_3e5=df["work_3e-5"] / df["problem"].map(base))
+    out = ["| sample | state | method | steps | reaching 3e-5 | median work to 3e-5 | median "
+           "ratio to NLGS (3e-5) | median ratio to NLGS's best within 2000 | median lowest "
+           "residual |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    keys = ["shape", "grains", "state", "method"]
+    for (shape, n, state, m), g in df.groupby(keys, sort=False):
+        ok = g["work_3e-5"].notna()
+        out.append(
+            f"| {shape} {n} | {state} | {m} | {len(g)} | {int(ok.sum())} | "
+            f"{_fmt(g.loc[ok, 'work_3e-5'].median())} | {_fmt(g['ratio_3e5'].median(), '.2f')} | "
+            f"{_fmt(g['ratio_to_nlgs_cap'].median(), '.2f')} | "
+            f"{g['best_residual'].median():.2e} |"
         )
     return "\n".join(out)
 
@@ -135,13 +159,35 @@ def main() -> None:
     ap.add_argument("--ref-sweeps", type=int, default=40000)
     ap.add_argument("--floor", type=float, default=1e-7)
     ap.add_argument("--out", default="bench-results/solver-profile")
-    ap.add_argument("--figures", default="docs/images/solver-profile")
+    ap.add_argument("--figures", default="docs/images/solver-profile",
+                    help="figure path prefix (none: no figure)")  # fmt: skip
+    ap.add_argument("--from-csv", action="store_true",
+                    help="table and figures from the CSVs of an earlier run (--out)")  # fmt: skip
     a = ap.parse_args()
-    df, hist = profile(a.problems, a.methods, a.max_work, a.ref_sweeps, a.floor)
     out = Path(a.out)
+    if a.from_csv:
+        df = pd.read_csv(f"{out}.csv")
+        hist = pd.read_csv(f"{out}-history.csv")
+        df["work_3e-5"] = [
+            first_below(hist[(hist.problem == r.problem) & (hist.method == r.method)][
+                ["work", "residual", "seconds"]].to_numpy(), 3e-5)[0]
+            for r in df.itertuples()
+        ]  # fmt: skip
+        for n in sorted(df["grains"].unique()):
+            figure(df, hist, Path(f"{a.figures}-{n}.png"), int(n))
+        print(markdown(df))
+        print()
+        print(ensemble(df))
+        return
+    df, hist = profile(a.problems, a.methods, a.max_work, a.ref_sweeps, a.floor)
     out.parent.mkdir(parents=True, exist_ok=True)
     df.to_csv(f"{out}.csv", index=False)
     hist.to_csv(f"{out}-history.csv", index=False)
+    if a.figures == "none":
+        print(markdown(df))
+        print()
+        print(ensemble(df))
+        return
     for n in sorted(df["grains"].unique()):
         figure(df, hist, Path(f"{a.figures}-{n}.png"), int(n))
     print(markdown(df))
