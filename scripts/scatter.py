@@ -15,6 +15,8 @@ start, by their setting. Per setting:
   sd^2 / N (1 + rho) / (1 - rho) over its N records (an AR(1) estimate), as a share of the
   twins' variance (about 1: the twins differ by the window's sampling of the same
   fluctuations, no lasting difference between them);
+- the deepest penetration of the residual records over the mean radius <R> (median over
+  the twins: the run files' ``max_penetration``);
 - CPU s per twin (the median of the members' process CPU: a member that compiled the
   kernels costs 60-80 s more), the share of steps stopped at the iteration cap, and
   the cost of an ensemble result, CPU x var(q/p);
@@ -59,13 +61,17 @@ def _curves(run_file: Path) -> pd.DataFrame:
         return curves(run)
 
 
-def _unconverged(run_file: Path) -> tuple[int, int]:
+def _steps(run_file: Path, eq_from: float) -> tuple[int, int, float]:
+    """Biaxial steps stopped at the cap, all biaxial steps, and the deepest penetration (m)
+    of the residual records."""
     from cdsim.io import read_run
 
     with read_run(run_file) as run:
         s = run.steps
         s = s[s["stage_kind"].astype(str) == "biaxial"]
-        return int(s["unconverged_steps"].sum()), int(s["interval_steps"].sum())
+        pen = s.loc[s["eq"] >= eq_from, "max_penetration"].to_numpy(float)
+        deepest = float(pen.max()) if pen.size else math.nan
+        return int(s["unconverged_steps"].sum()), int(s["interval_steps"].sum()), deepest
 
 
 def lag1(x: np.ndarray) -> float:
@@ -91,7 +97,8 @@ def member_row(run_file: Path, eq_from: float) -> dict:
         row[f"{m}_within_sd"], row[f"{m}_lag1"] = sd, rho
         r = min(max(rho, -0.99), 0.99) if math.isfinite(rho) else 0.0
         row[f"{m}_var_window"] = sd * sd / max(x.size, 1) * (1 + r) / (1 - r)
-    row["unconverged"], row["steps"] = _unconverged(run_file)
+    row["unconverged"], row["steps"], deepest = _steps(run_file, eq_from)
+    row["penetration"] = deepest / (0.5 * float(b["mean_diameter"].iloc[0])) if len(b) else math.nan
     return row
 
 
@@ -125,6 +132,7 @@ def table(df: pd.DataFrame) -> pd.DataFrame:
         r["walls_within_sd"] = float(g["q_over_p_walls_within_sd"].mean())
         r["cpu"] = float(g["cpu"].median())
         r["capped"] = float(g["unconverged"].sum() / max(g["steps"].sum(), 1))
+        r["penetration"] = float(g["penetration"].median())
         r["cost"] = r["cpu"] * r["q_over_p_sd"] ** 2
         rows.append(r)
     out = pd.DataFrame(rows)
@@ -148,14 +156,16 @@ def markdown(t: pd.DataFrame) -> str:
 
     head = (
         "| setting | n | q/p | q/p walls | a | a_n | a_t | within-run sd, lag-1 | "
-        "window share | CPU s / twin | capped | CPU x var(q/p) | var / first (SE factor) |"
+        "window share | deepest pen. / <R> | CPU s / twin | capped | CPU x var(q/p) | "
+        "var / first (SE factor) |"
     )
-    lines = [head, "|" + "---|" * 13]
+    lines = [head, "|" + "---|" * 14]
     for _, r in t.iterrows():
         lines.append(
             f"| {r['setting']} | {r['n']} | {ms(r, 'q_over_p')} | {ms(r, 'q_over_p_walls')} | "
             f"{ms(r, 'a')} | {ms(r, 'an')} | {ms(r, 'at')} | {r['within_sd']:.3f}, "
-            f"{r['within_lag1']:.2f} | {r['window_share']:.2f} | {r['cpu']:.0f} | "
+            f"{r['within_lag1']:.2f} | {r['window_share']:.2f} | {r['penetration']:.3f} | "
+            f"{r['cpu']:.0f} | "
             f"{100 * r['capped']:.1f} % | {r['cost']:.4f} | {r['var_ratio']:.2f} "
             f"(x {r['var_ratio_factor']:.2f}) |"
         )

@@ -1,5 +1,5 @@
 # The scatter benchmark, S1: the switches scatter-pentagons.yaml's engine had no key for (the
-# warm start, the gap law, the edge-to-edge pair's points) and a weaker projection; the same
+# warm start, the gap law, the edge-to-edge pair's points); the same
 # start, twins and shear as scatter-pentagons.yaml, whose baseline they compare with
 # (scripts/scatter.py runs/sweeps/scatter-pentagons+runs/sweeps/scatter-pentagons-switches).
 base: bases/pentagons-shear-from.yaml
@@ -11,5 +11,4 @@ settings:
   - {solver.warm_start: false}                                # every solve from zero impulses
   - {solver.open_gap_term: false}                             # Moreau's law alone
   - {solver.edge_edge_points: 1}                              # one point at the overlap's centre
-  - {solver.gap_recovery_time: 0.2}                           # projection 4 x weaker
 replicas: {seeds: [1, 2, 3, 4, 5, 6, 7, 8], perturb: 1.0e-6}

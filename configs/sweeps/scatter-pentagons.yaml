@@ -15,6 +15,4 @@ settings:
   - {solver.gap_recovery_slop: 0.0}                           # projection without slop
   - {initial.wall_mass: 12.79}                                # lateral walls 100 x lighter
   - {solver.alert: 2.5e-4}                                    # alert 0.02 r_min, not 0.1
-  - {solver.threads: 2}                                       # another sweep order
-  - {solver.relaxation: 1.3}                                  # NLGS relaxation
 replicas: {seeds: [1, 2, 3, 4, 5, 6, 7, 8], perturb: 1.0e-6}
