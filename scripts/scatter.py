@@ -30,7 +30,11 @@ correlated fluctuations are in the packing.
 
     python scripts/scatter.py runs/sweeps/scatter-pentagons runs/sweeps/scatter-pentagons-more \
         --eq-from 0.2 --markdown
+    python scripts/scatter.py --members-in docs/data/scatter/members.csv --markdown
     python scripts/scatter.py noise runs/sweeps/scatter-pentagons/members/s000-r00.h5
+
+``--members-out`` keeps the member table (one row per twin, its ``spec`` the sweeps it was
+pooled from) in the repository; ``--members-in`` prints the tables from it.
 """
 
 from __future__ import annotations
@@ -220,17 +224,25 @@ def main() -> None:
         noise(a.run, a.record, a.steps, a.out)
         return
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("sweeps", nargs="+", help="sweep directories (DIR or DIR+DIR2: pooled)")
+    ap.add_argument("sweeps", nargs="*", help="sweep directories (DIR or DIR+DIR2: pooled)")
     ap.add_argument("--eq-from", type=float, default=0.2)
     ap.add_argument("--markdown", action="store_true")
     ap.add_argument("--members-out", type=Path, help="write the member table (CSV) here")
+    ap.add_argument("--members-in", type=Path,
+                    help="read a member table written by --members-out")  # fmt: skip
     a = ap.parse_args()
-    frames = [members(s, a.eq_from) for s in a.sweeps]
-    df = pd.concat(frames, ignore_index=True)
+    if a.members_in:
+        df = pd.read_csv(a.members_in)
+        specs = list(dict.fromkeys(df["spec"]))
+        frames = [df[df["spec"] == s] for s in specs]
+    else:
+        specs = a.sweeps
+        frames = [members(s, a.eq_from).assign(spec=s) for s in specs]
+        df = pd.concat(frames, ignore_index=True)
     if a.members_out:
         a.members_out.parent.mkdir(parents=True, exist_ok=True)
         df.to_csv(a.members_out, index=False)
-    for spec, part in zip(a.sweeps, frames):
+    for spec, part in zip(specs, frames):
         t = table(part)
         print(f"\n{spec}\n")
         if a.markdown:
