@@ -15,6 +15,8 @@ start, by their setting. Per setting:
   sd^2 / N (1 + rho) / (1 - rho) over its N records (an AR(1) estimate), as a share of the
   twins' variance (about 1: the twins differ by the window's sampling of the same
   fluctuations, no lasting difference between them);
+- the deepest penetration of the residual records over the mean radius <R> (median over
+  the twins: the run files' ``max_penetration``);
 - CPU s per twin (the median of the members' process CPU: a member that compiled the
   kernels costs 60-80 s more), the share of steps stopped at the iteration cap, and
   the cost of an ensemble result, CPU x var(q/p);
@@ -28,7 +30,11 @@ correlated fluctuations are in the packing.
 
     python scripts/scatter.py runs/sweeps/scatter-pentagons runs/sweeps/scatter-pentagons-more \
         --eq-from 0.2 --markdown
+    python scripts/scatter.py --members-in docs/data/scatter/members.csv --markdown
     python scripts/scatter.py noise runs/sweeps/scatter-pentagons/members/s000-r00.h5
+
+``--members-out`` keeps the member table (one row per twin, its ``spec`` the sweeps it was
+pooled from) in the repository; ``--members-in`` prints the tables from it.
 """
 
 from __future__ import annotations
@@ -59,13 +65,17 @@ def _curves(run_file: Path) -> pd.DataFrame:
         return curves(run)
 
 
-def _unconverged(run_file: Path) -> tuple[int, int]:
+def _steps(run_file: Path, eq_from: float) -> tuple[int, int, float]:
+    """Biaxial steps stopped at the cap, all biaxial steps, and the deepest penetration (m)
+    of the residual records."""
     from cdsim.io import read_run
 
     with read_run(run_file) as run:
         s = run.steps
         s = s[s["stage_kind"].astype(str) == "biaxial"]
-        return int(s["unconverged_steps"].sum()), int(s["interval_steps"].sum())
+        pen = s.loc[s["eq"] >= eq_from, "max_penetration"].to_numpy(float)
+        deepest = float(pen.max()) if pen.size else math.nan
+        return int(s["unconverged_steps"].sum()), int(s["interval_steps"].sum()), deepest
 
 
 def lag1(x: np.ndarray) -> float:
@@ -91,7 +101,8 @@ def member_row(run_file: Path, eq_from: float) -> dict:
         row[f"{m}_within_sd"], row[f"{m}_lag1"] = sd, rho
         r = min(max(rho, -0.99), 0.99) if math.isfinite(rho) else 0.0
         row[f"{m}_var_window"] = sd * sd / max(x.size, 1) * (1 + r) / (1 - r)
-    row["unconverged"], row["steps"] = _unconverged(run_file)
+    row["unconverged"], row["steps"], deepest = _steps(run_file, eq_from)
+    row["penetration"] = deepest / (0.5 * float(b["mean_diameter"].iloc[0])) if len(b) else math.nan
     return row
 
 
@@ -125,6 +136,7 @@ def table(df: pd.DataFrame) -> pd.DataFrame:
         r["walls_within_sd"] = float(g["q_over_p_walls_within_sd"].mean())
         r["cpu"] = float(g["cpu"].median())
         r["capped"] = float(g["unconverged"].sum() / max(g["steps"].sum(), 1))
+        r["penetration"] = float(g["penetration"].median())
         r["cost"] = r["cpu"] * r["q_over_p_sd"] ** 2
         rows.append(r)
     out = pd.DataFrame(rows)
@@ -148,14 +160,16 @@ def markdown(t: pd.DataFrame) -> str:
 
     head = (
         "| setting | n | q/p | q/p walls | a | a_n | a_t | within-run sd, lag-1 | "
-        "window share | CPU s / twin | capped | CPU x var(q/p) | var / first (SE factor) |"
+        "window share | deepest pen. / <R> | CPU s / twin | capped | CPU x var(q/p) | "
+        "var / first (SE factor) |"
     )
-    lines = [head, "|" + "---|" * 13]
+    lines = [head, "|" + "---|" * 14]
     for _, r in t.iterrows():
         lines.append(
             f"| {r['setting']} | {r['n']} | {ms(r, 'q_over_p')} | {ms(r, 'q_over_p_walls')} | "
             f"{ms(r, 'a')} | {ms(r, 'an')} | {ms(r, 'at')} | {r['within_sd']:.3f}, "
-            f"{r['within_lag1']:.2f} | {r['window_share']:.2f} | {r['cpu']:.0f} | "
+            f"{r['within_lag1']:.2f} | {r['window_share']:.2f} | {r['penetration']:.3f} | "
+            f"{r['cpu']:.0f} | "
             f"{100 * r['capped']:.1f} % | {r['cost']:.4f} | {r['var_ratio']:.2f} "
             f"(x {r['var_ratio_factor']:.2f}) |"
         )
@@ -210,17 +224,25 @@ def main() -> None:
         noise(a.run, a.record, a.steps, a.out)
         return
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("sweeps", nargs="+", help="sweep directories (DIR or DIR+DIR2: pooled)")
+    ap.add_argument("sweeps", nargs="*", help="sweep directories (DIR or DIR+DIR2: pooled)")
     ap.add_argument("--eq-from", type=float, default=0.2)
     ap.add_argument("--markdown", action="store_true")
     ap.add_argument("--members-out", type=Path, help="write the member table (CSV) here")
+    ap.add_argument("--members-in", type=Path,
+                    help="read a member table written by --members-out")  # fmt: skip
     a = ap.parse_args()
-    frames = [members(s, a.eq_from) for s in a.sweeps]
-    df = pd.concat(frames, ignore_index=True)
+    if a.members_in:
+        df = pd.read_csv(a.members_in)
+        specs = list(dict.fromkeys(df["spec"]))
+        frames = [df[df["spec"] == s] for s in specs]
+    else:
+        specs = a.sweeps
+        frames = [members(s, a.eq_from).assign(spec=s) for s in specs]
+        df = pd.concat(frames, ignore_index=True)
     if a.members_out:
         a.members_out.parent.mkdir(parents=True, exist_ok=True)
         df.to_csv(a.members_out, index=False)
-    for spec, part in zip(a.sweeps, frames):
+    for spec, part in zip(specs, frames):
         t = table(part)
         print(f"\n{spec}\n")
         if a.markdown:
