@@ -265,7 +265,9 @@ def test_sigkill_at_random_moments_then_resume(tiny, tmp_path):
         kills_with_records += n > 0
         seen = n
     assert kills >= 6 and kills_with_records >= 4, (kills, kills_with_records, delays)
-    rc, _, err = _run(cfg, path, "--resume", "--quiet")
+    # the last round may have ended before its file existed, or run to the end (and its
+    # file been checked and removed): then the run starts afresh
+    rc, _, err = _run(cfg, path, *(["--resume"] if path.exists() else []), "--quiet")
     assert rc == 0, err
     _assert_same_run(path, ref)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["killed.h5"]  # nothing left beside

@@ -175,10 +175,8 @@ def build_problem(model: Model, data: Data) -> StepProblem:
     q[kn] += work.bias[:nc]
     r0 = np.empty(2 * nc)  # simulate.warm_start's impulses, which solve starts from
     r0[0::2], r0[1::2] = work.rn[:nc], work.rt[:nc]
-    if model.n_walls == 4:
-        from cdsim.protocol.stages import box_dimensions
-
-        box = box_dimensions(data)
+    if model.n_walls == 4:  # a box's walls: left, right, bottom, top (the protocol's order)
+        box = (float(data.wall_px[1] - data.wall_px[0]), float(data.wall_py[3] - data.wall_py[2]))
     else:
         box = (float("nan"), float("nan"))
     return StepProblem(
