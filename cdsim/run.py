@@ -25,7 +25,9 @@ the centres of that configuration, so sum f (x) l is the stress of the step.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
+import json
 import math
 import os
 import re
@@ -114,6 +116,14 @@ def wall_table(model: Model, data: Data) -> dict[str, np.ndarray]:
         "fx": data.wall_reaction[:, 0].copy(), "fy": data.wall_reaction[:, 1].copy(),
         "vx": data.wall_vx.copy(), "vy": data.wall_vy.copy(), "force": data.wall_force.copy(),
     }  # fmt: skip
+
+
+def resolved_config(config: Config) -> dict:
+    """Every key of the parsed config, defaults filled in (the run file's meta
+    ``resolved_config``): what io and analysis read instead of copying a default."""
+    out = dataclasses.asdict(config)
+    del out["text"], out["source"]
+    return json.loads(json.dumps(out))
 
 
 def step_row(p: Progress, stage_index: int, checks: dict | None = None) -> dict:
@@ -622,6 +632,7 @@ def _run_config(
             "wall_mass": [float(m) for m in scene.wall_mass],
             "grain_area": float(sum(body_area(int(a), int(b), float(r)) for a, b, r in zip(
                 model.body_shape, model.body_sides, model.body_radius))),
+            "resolved_config": resolved_config(config),
         }  # fmt: skip
         if scene.initial is not None:  # the source's bytes hashed once, when the run begins
             from cdsim.protocol.initial import file_sha256

@@ -139,6 +139,16 @@ def test_unconverged_steps_are_counted_step_by_step(tmp_path: Path) -> None:
         starts = np.r_[0, ends[:-1] + 1]
         sums = [s1["unconverged_steps"].iloc[i : j + 1].sum() for i, j in zip(starts, ends)]
         np.testing.assert_array_equal(s5["unconverged_steps"], sums)
+        # the natural-map residual: a record a step holds its step's; every 5 steps the
+        # largest of the five, and the record's own step's is the one-a-step run's
+        np.testing.assert_array_equal(s1["natural_residual"], s1["max_natural_residual"])
+        assert (s1["natural_residual"] > 0).any()
+        np.testing.assert_array_equal(s5["natural_residual"], s1["natural_residual"].iloc[ends])
+        highest = [s1["natural_residual"].iloc[i : j + 1].max() for i, j in zip(starts, ends)]
+        np.testing.assert_array_equal(s5["max_natural_residual"], highest)
+        # the cap read from the run's resolved config (every key, defaults filled in)
+        assert b.resolved_config["solver"]["max_iterations"] == 2
+        assert b.resolved_config["solver"]["method"] == "nlgs"  # a default, filled in
         text = [str(w) for w in b.warnings if w.kind == "unconverged"]
         total, bad = int(s5["interval_steps"].sum()), int(s5["unconverged_steps"].sum())
         assert bad / total >= 0.01  # so the share prints with one decimal
@@ -321,4 +331,12 @@ def test_thresholds_and_shares_on_a_steps_table() -> None:
     assert str(found[0]) == ("stage 'shear' (biaxial): 1 of 2000 steps (0.05 %) stopped at "
                              "max_iterations = 50 without converging")  # fmt: skip
     assert "at eq = 0.2, above the quasi-static limit 0.001" in str(found[1])
+    # the cap comes from the resolved config before the config's text; a file with
+    # neither (written before the resolved config, the cap left at its default) says so
+    resolved = run(1, 0.0, 0.0)
+    resolved.resolved_config = {"solver": {"max_iterations": 7}}
+    assert "stopped at max_iterations = 7 without" in str(run_warnings(resolved)[0])
+    bare = run(1, 0.0, 0.0)
+    bare.config = {}
+    assert "stopped at max_iterations (the default) without" in str(run_warnings(bare)[0])
     assert "0.0505 mean radii (at step 2000), above 0.05" in str(found[2])

@@ -395,6 +395,13 @@ class Run:
         return self._config
 
     @property
+    def resolved_config(self) -> dict | None:
+        """Every key of the run's parsed config with its defaults filled in (the meta
+        ``resolved_config`` cdsim.run writes), or None for a file written before it."""
+        out = self.meta.get("resolved_config")
+        return out if isinstance(out, dict) else None
+
+    @property
     def warnings(self) -> list:
         """The run's warnings (:func:`cdsim.io.summary.run_warnings`, from the steps table):
         stages ended at max_duration, unconverged steps, inertia above the quasi-static

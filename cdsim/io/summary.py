@@ -40,7 +40,6 @@ QUASI_STATIC_LIMIT = 1e-3  # as cdsim.protocol.stages.QUASI_STATIC_LIMIT (tests/
 # "Run time against error" rejected let penetrations grow to 0.05-0.17 <R>, those the configs
 # keep stay near 0.03 (0.0307 there; `make quick`: disks 0.030, pentagons 0.043, README.md).
 PENETRATION_LIMIT = 0.05
-MAX_ITERATIONS_DEFAULT = 10000  # cdsim.config's default of solver.max_iterations
 NEW_COLUMNS = ("interval_steps", "unconverged_steps", "max_penetration", "end_reason")
 
 
@@ -101,8 +100,7 @@ def run_warnings(
 ) -> list[RunWarning]:
     """The warnings of a run (module docstring), in stage order."""
     steps = run.steps
-    cfg = getattr(run, "config", None) or {}
-    max_it = int((cfg.get("solver") or {}).get("max_iterations", MAX_ITERATIONS_DEFAULT))
+    max_it = _max_iterations(run)
     radius = mean_radius(run)
     out: list[RunWarning] = []
     for name, kind, rows in _stages(run):
@@ -128,7 +126,7 @@ def run_warnings(
                     (
                         "unconverged",
                         f"{label}: {bad} of {total} steps ({share}) "
-                        f"stopped at max_iterations = {max_it} without converging",
+                        f"stopped at {max_it} without converging",
                     )
                 )
         elif "converged" in st:
@@ -138,7 +136,7 @@ def run_warnings(
                     (
                         "unconverged",
                         f"{label}: {bad} of {len(st)} records stopped at "
-                        f"max_iterations = {max_it} without converging (the steps "
+                        f"{max_it} without converging (the steps "
                         "between records are not known in this run file)",
                     )
                 )
@@ -168,6 +166,19 @@ def run_warnings(
                 )
         out += [RunWarning(kind_, name, text) for kind_, text in found]
     return out
+
+
+def _max_iterations(run: Any) -> str:
+    """ "max_iterations = N" with the run's N: from its resolved config (every key with its
+    default, cdsim.run), else from its config's text; a file written before the resolved
+    config whose config left the cap at its default gets "max_iterations (the default)"
+    (io does not copy the schema's defaults)."""
+    resolved = getattr(run, "resolved_config", None)
+    if isinstance(resolved, dict) and "max_iterations" in (resolved.get("solver") or {}):
+        return f"max_iterations = {int(resolved['solver']['max_iterations'])}"
+    cfg = getattr(run, "config", None) or {}
+    given = (cfg.get("solver") or {}).get("max_iterations")
+    return f"max_iterations = {int(given)}" if given is not None else "max_iterations (the default)"
 
 
 def summary_lines(run: Any, warnings: list[RunWarning] | None = None) -> list[str]:
