@@ -504,54 +504,18 @@ def _sweep_once(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, sums, 
 
 
 @jit.inline
-def _momentum(n_c, beta, pts, rn, rt, keep, p, bodies, walls):
-    """NNCG's step after a sweep: r += beta p (with v += M^-1 H beta p), then
-    p <- beta p + (r_sweep - r_before), r_before = keep (2, n_c), which then holds
-    the new r (the next sweep's r_before)."""
-    c_i, c_j, c_nx, c_ny, c_cni, c_cti, c_cnj, c_ctj = pts[:8]
-    vx, vy, om, inv_mass, inv_inertia = bodies
-    wall_vx, wall_vy, wall_nx, wall_ny, wall_inv_mass = walls
-    for k in range(n_c):
-        dn = beta * p[0, k]
-        dt = beta * p[1, k]
-        p[0, k] = dn + (rn[k] - keep[0, k])
-        p[1, k] = dt + (rt[k] - keep[1, k])
-        rn[k] += dn
-        rt[k] += dt
-        keep[0, k] = rn[k]
-        keep[1, k] = rt[k]
-        i = c_i[k]
-        j = c_j[k]
-        nx = c_nx[k]
-        ny = c_ny[k]
-        px = dn * nx - dt * ny
-        py = dn * ny + dt * nx
-        mi = inv_mass[i]
-        vx[i] -= mi * px
-        vy[i] -= mi * py
-        om[i] -= inv_inertia[i] * (dn * c_cni[k] + dt * c_cti[k])
-        if j >= 0:
-            mj = inv_mass[j]
-            vx[j] += mj * px
-            vy[j] += mj * py
-            om[j] += inv_inertia[j] * (dn * c_cnj[k] + dt * c_ctj[k])
-        else:
-            w = -1 - j
-            wm = wall_inv_mass[w]
-            if wm > 0.0:
-                ds = wm * (px * wall_nx[w] + py * wall_ny[w])
-                wall_vx[w] += ds * wall_nx[w]
-                wall_vy[w] += ds * wall_ny[w]
-
-
-@jit.inline
-def _restart(n_c, rn, rt, keep, p):
-    """NNCG's restart after a sweep: p <- r_sweep - r_before, keep <- r_sweep."""
-    for k in range(n_c):
-        p[0, k] = rn[k] - keep[0, k]
-        p[1, k] = rt[k] - keep[1, k]
-        keep[0, k] = rn[k]
-        keep[1, k] = rt[k]
+def _conjugate_step(n, beta, x, keep, p):
+    """NNCG's step on one array after a sweep (keep: x before the sweep, x: after it):
+    d = x - keep; x += beta p; p <- beta p + d; keep <- x (the next sweep's start).
+    beta = 0 is the restart p = d. Applied alike to the impulses and to the velocities
+    (bodies, walls): v = v_free + M^-1 H r is linear in r, so the velocities follow the
+    impulses' step without a pass over the points."""
+    for k in range(n):
+        inc = beta * p[k]
+        d = x[k] - keep[k]
+        x[k] += inc
+        p[k] = inc + d
+        keep[k] = x[k]
 
 
 @jit.inline
@@ -563,8 +527,9 @@ def _until_converged(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, m
     gradient of Silcowitz, Niebe and Erleben (2010, The Visual Computer 26, Algorithm 2)
     over the sweeps: with g_k = |W (x_k - x_{k-1}^+)|^2 the sweep's change (x^+ the
     sweep's output), beta = g_k / g_{k-1}; beta > 1 restarts (p = dx); otherwise
-    x += beta p, p <- beta p + dx. The norm is read after the sweep, before the
-    momentum, so the impulses returned are a sweep's (inside the Coulomb cone).
+    x += beta p, p <- beta p + dx (:func:`_conjugate_step`, on the impulses and on the
+    velocities alike). The norm is read after the sweep, before the step, so the
+    impulses returned are a sweep's (inside the Coulomb cone).
     """
     tol = opts[0]
     max_iter = opts[1]
@@ -573,11 +538,17 @@ def _until_converged(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, m
     n_c = bounds[7]
     sums = np.zeros((4, 8))  # norm terms: part 0, part 1, serial points of thread 0, 1
     prev = np.empty((2, n_c if opts[2] == 1 else 0))
-    keep = np.empty((2, n_c if method == 1 else 0))
-    p = np.zeros((2, n_c if method == 1 else 0))
-    g_prev = 0.0
+    # NNCG's state (method 1): the arrays x it steps (impulses, body and wall velocities),
+    # their values before the sweep and their directions p
+    xs = (rn, rt, bodies[0], bodies[1], bodies[2], walls[0], walls[1])
+    sizes = (n_c, n_c, bodies[0].size, bodies[0].size, bodies[0].size, walls[0].size,
+             walls[0].size)  # fmt: skip
+    keeps = [np.empty(m if method == 1 else 0) for m in sizes]
+    ps = [np.zeros(m if method == 1 else 0) for m in sizes]
     if method == 1:
-        keep_impulses(n_c, rn, rt, keep[0], keep[1])
+        for a in range(7):
+            keeps[a][:] = xs[a][: sizes[a]]
+    g_prev = 0.0
     it = 0
     res = 0.0
     while it < max_iter:
@@ -590,9 +561,9 @@ def _until_converged(two_parts, bounds, pts, fac, rn, rt, bodies, walls, opts, m
         if method == 1:
             beta = g / g_prev if g_prev > 0.0 else 2.0
             if beta > 1.0:  # restart: p = dx
-                _restart(n_c, rn, rt, keep, p)
-            else:
-                _momentum(n_c, beta, pts, rn, rt, keep, p, bodies, walls)
+                beta = 0.0
+            for a in range(7):
+                _conjugate_step(sizes[a], beta, xs[a], keeps[a], ps[a])
             g_prev = g
     return it, res, False
 
