@@ -78,7 +78,8 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
-_LEFT = {"text": "nothing was written"}  # what an interrupted command leaves (it updates it)
+NOTHING = "nothing was written"
+_LEFT = {"text": NOTHING}  # what an interrupted command leaves (each command updates it)
 
 
 class _Group(click.Group):
@@ -132,6 +133,9 @@ class _Group(click.Group):
             _say(f"interrupted ({signal.Signals(signum).name}): {_LEFT['text']}")
             return 128 + signum
         except click.ClickException as e:
+            if type(e).__name__ == "NoArgsIsHelpError":  # plain `cdsim`: the help, as click does
+                e.show()
+                return e.exit_code
             ctx = getattr(e, "ctx", None)
             where = f"{ctx.command_path}: " if ctx is not None else ""
             hint = f" (see {ctx.command_path} --help)" if ctx is not None else ""
@@ -166,7 +170,8 @@ def _guarded(fn: Callable) -> Callable:
             if e.args and str(e):
                 _say(str(e))
             else:
-                _say(f"interrupted ({signal.Signals(signum).name}): {_LEFT['text']}")
+                again = "; run the same command again" if _LEFT["text"] == NOTHING else ""
+                _say(f"interrupted ({signal.Signals(signum).name}): {_LEFT['text']}{again}")
             sys.exit(128 + signum)
         except OSError as e:
             _os_error(e)

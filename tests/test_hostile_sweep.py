@@ -613,3 +613,10 @@ def test_a_signal_that_lands_in_a_finalizer_still_stops_the_command(prep, tmp_pa
     rc, err = _cli("analyze", "prep.h5")
     assert rc == 143 and "interrupted (SIGTERM): nothing was written" in err
     assert "Exception ignored" not in err and _tree(tmp_path) == ["prep.h5"]
+
+
+def test_cdsim_alone_shows_its_help_not_an_error(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(main, [])
+    text = res.stdout + res.stderr
+    assert "Usage: cdsim" in text and "Commands:" in text and "error:" not in text
