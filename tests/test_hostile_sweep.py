@@ -617,6 +617,6 @@ def test_a_signal_that_lands_in_a_finalizer_still_stops_the_command(prep, tmp_pa
 
 def test_cdsim_alone_shows_its_help_not_an_error(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    res = CliRunner().invoke(main, [])
+    res = CliRunner().invoke(main, [], prog_name="cdsim")
     text = res.stdout + res.stderr
     assert "Usage: cdsim" in text and "Commands:" in text and "error:" not in text
