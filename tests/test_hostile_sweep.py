@@ -620,3 +620,17 @@ def test_cdsim_alone_shows_its_help_not_an_error(tmp_path, monkeypatch):
     res = CliRunner().invoke(main, [], prog_name="cdsim")
     text = res.stdout + res.stderr
     assert "Usage: cdsim" in text and "Commands:" in text and "error:" not in text
+
+
+@pytest.mark.parametrize("command", ["analyze", "figures", "export", "sweep", "ensemble"])
+def test_a_place_without_permission_is_one_line_and_status_2(swept, tmp_path, monkeypatch,
+                                                             command):  # fmt: skip
+    """/sys refuses even root a new directory (EPERM), as a read-only place does."""
+    d = tmp_path / "s"
+    shutil.copytree(swept, d)
+    monkeypatch.chdir(d)
+    before = _tree(d)
+    first = {"sweep": "grid.yaml", "ensemble": "out"}.get(command, "prep.h5")
+    rc, err = _cli(command, first, "-o", "/sys/cdsim-no-such/out")
+    assert rc == 2 and "/sys/cdsim-no-such" in _one_error(err)
+    assert "not permitted" in err and _tree(d) == before
