@@ -382,9 +382,9 @@ def new_surfaces(work: Path, ref: Path, add) -> None:  # noqa: ANN001
     )
     d = place("read-only place")
     before = tree(d)
-    rc, msg, _ = cdsim("sweep", "grid.yaml", "-o", "/proc/cdsim-stress/out", cwd=d)
+    rc, msg, _ = cdsim("sweep", "grid.yaml", "-o", "/sys/cdsim-stress/out", cwd=d)
     add(
-        "-o a place that cannot be written (/proc)",
+        "-o a place without permission (/sys)",
         rc,
         msg,
         leftover(d, before),
@@ -537,6 +537,15 @@ def new_surfaces(work: Path, ref: Path, add) -> None:  # noqa: ANN001
         command="ensemble",
         expect=2,
     )
+    rc, msg, _ = cdsim("ensemble", "out", "-o", "/sys/cdsim-stress/e", cwd=d)
+    add(
+        "-o a place without permission (/sys)",
+        rc,
+        msg,
+        leftover(d, before),
+        command="ensemble",
+        expect=2,
+    )
     rc, msg, _ = cdsim("ensemble", "out", "-o", "late", "--eq-from", "5", "--strict", cwd=d)
     warned = LAST_STDERR["text"].count("none of its members have a biaxial record")
     add(
@@ -613,12 +622,12 @@ def new_surfaces(work: Path, ref: Path, add) -> None:  # noqa: ANN001
             command,
             "ref.h5",
             "-o",
-            "/proc/cdsim-stress/o" + (".gif" if command == "movie" else ""),
+            "/sys/cdsim-stress/o" + (".gif" if command == "movie" else ""),
             *extra,
             cwd=d,
         )
         add(
-            "-o a place that cannot be written (/proc)",
+            "-o a place without permission (/sys)",
             rc,
             msg,
             leftover(d, before),
