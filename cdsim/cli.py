@@ -208,6 +208,7 @@ class _Staged:
         self.made = [d for d in (self.outdir, *self.outdir.parents) if not d.exists()]
         self.tmp: Path | None = None
         self.done = False
+        self.prefix = f".{self.outdir.name}.partial-{os.getpid()}-"  # this process's own
 
     def __enter__(self) -> _Staged:
         if self.outdir.exists() and not self.outdir.is_dir():
@@ -215,11 +216,13 @@ class _Staged:
             sys.exit(2)
         try:
             self.outdir.parent.mkdir(parents=True, exist_ok=True)
-            self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.outdir.name}.partial-",
-                                             dir=self.outdir.parent))  # fmt: skip
+            self.tmp = Path(tempfile.mkdtemp(prefix=self.prefix, dir=self.outdir.parent))
         except OSError as e:
-            _remove_empty([d for d in self.made if d.exists()])
+            self.__exit__()
             _os_error(e, "cannot write here: ")
+        except BaseException:  # a signal before the with block begins: __exit__ is not called
+            self.__exit__()
+            raise
         return self
 
     def path(self, p: str | os.PathLike) -> Path:
@@ -242,9 +245,14 @@ class _Staged:
                 signal.pthread_sigmask(signal.SIG_UNBLOCK, held)
 
     def __exit__(self, *exc) -> None:
-        if not self.done and self.tmp is not None:
+        if self.done:
+            return
+        if self.tmp is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
-            _remove_empty([d for d in self.made if d.exists()])
+        elif self.outdir.parent.is_dir():  # made, but stopped before it was named
+            for d in self.outdir.parent.glob(self.prefix + "*"):
+                shutil.rmtree(d, ignore_errors=True)
+        _remove_empty([d for d in self.made if d.exists()])
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})

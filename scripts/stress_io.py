@@ -267,7 +267,16 @@ def signal_when(d: Path, args: list[str], ready, sig: int) -> tuple[int, str, st
 
 
 def partial(d: Path) -> bool:
+    """A command's hidden staging directory is there (it is writing its outputs)."""
     return any(".partial-" in p.name for p in d.iterdir())
+
+
+def clear_partial(d: Path) -> None:
+    """Remove staging directories a failed case left (reported already), so that the next
+    case starts clean."""
+    for p in d.iterdir():
+        if ".partial-" in p.name:
+            shutil.rmtree(p, ignore_errors=True)
 
 
 def new_surfaces(work: Path, ref: Path, add) -> None:  # noqa: ANN001
@@ -654,11 +663,13 @@ def new_surfaces(work: Path, ref: Path, add) -> None:  # noqa: ANN001
                 note = "; the outputs were complete" + (
                     "" if "complete" in msg else ", the message does not say so: MISSING"
                 )
+            left = leftover(d, before)
+            clear_partial(d)
             add(
                 f"{signal.Signals(sig).name} while it writes",
                 rc,
                 msg,
-                leftover(d, before) + note,
+                left + note,
                 command=command,
                 expect=128 + sig,
                 stderr=err,

@@ -634,3 +634,22 @@ def test_a_place_without_permission_is_one_line_and_status_2(swept, tmp_path, mo
     rc, err = _cli(command, first, "-o", "/sys/cdsim-no-such/out")
     assert rc == 2 and "/sys/cdsim-no-such" in _one_error(err)
     assert "not permitted" in err and _tree(d) == before
+
+
+def test_a_signal_as_the_staging_directory_is_made_leaves_nothing(prep, tmp_path, monkeypatch):
+    """The signal lands right after the hidden directory exists, before the with block
+    (whose __exit__ then never runs): the staging directory went with it."""
+    import tempfile
+
+    shutil.copy(prep / "prep.h5", tmp_path / "prep.h5")
+    real = tempfile.mkdtemp
+
+    def mkdtemp(*a, **k):  # noqa: ANN002, ANN003, ANN202
+        real(*a, **k)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(tempfile, "mkdtemp", mkdtemp)
+    monkeypatch.chdir(tmp_path)
+    rc, err = _cli("export", "prep.h5", "-o", "new/vtk")
+    assert rc == 130 and "nothing was written" in err
+    assert _tree(tmp_path) == ["prep.h5"]
