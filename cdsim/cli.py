@@ -78,7 +78,8 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
-_LEFT = {"text": "nothing was written"}  # what an interrupted command leaves (it updates it)
+NOTHING = "nothing was written"
+_LEFT = {"text": NOTHING}  # what an interrupted command leaves (each command updates it)
 
 
 class _Group(click.Group):
@@ -132,6 +133,9 @@ class _Group(click.Group):
             _say(f"interrupted ({signal.Signals(signum).name}): {_LEFT['text']}")
             return 128 + signum
         except click.ClickException as e:
+            if type(e).__name__ == "NoArgsIsHelpError":  # plain `cdsim`: the help, as click does
+                e.show()
+                return e.exit_code
             ctx = getattr(e, "ctx", None)
             where = f"{ctx.command_path}: " if ctx is not None else ""
             hint = f" (see {ctx.command_path} --help)" if ctx is not None else ""
@@ -166,7 +170,8 @@ def _guarded(fn: Callable) -> Callable:
             if e.args and str(e):
                 _say(str(e))
             else:
-                _say(f"interrupted ({signal.Signals(signum).name}): {_LEFT['text']}")
+                again = "; run the same command again" if _LEFT["text"] == NOTHING else ""
+                _say(f"interrupted ({signal.Signals(signum).name}): {_LEFT['text']}{again}")
             sys.exit(128 + signum)
         except OSError as e:
             _os_error(e)
@@ -203,6 +208,7 @@ class _Staged:
         self.made = [d for d in (self.outdir, *self.outdir.parents) if not d.exists()]
         self.tmp: Path | None = None
         self.done = False
+        self.prefix = f".{self.outdir.name}.partial-{os.getpid()}-"  # this process's own
 
     def __enter__(self) -> _Staged:
         if self.outdir.exists() and not self.outdir.is_dir():
@@ -210,11 +216,13 @@ class _Staged:
             sys.exit(2)
         try:
             self.outdir.parent.mkdir(parents=True, exist_ok=True)
-            self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.outdir.name}.partial-",
-                                             dir=self.outdir.parent))  # fmt: skip
+            self.tmp = Path(tempfile.mkdtemp(prefix=self.prefix, dir=self.outdir.parent))
         except OSError as e:
-            _remove_empty([d for d in self.made if d.exists()])
+            self.__exit__()
             _os_error(e, "cannot write here: ")
+        except BaseException:  # a signal before the with block begins: __exit__ is not called
+            self.__exit__()
+            raise
         return self
 
     def path(self, p: str | os.PathLike) -> Path:
@@ -237,9 +245,14 @@ class _Staged:
                 signal.pthread_sigmask(signal.SIG_UNBLOCK, held)
 
     def __exit__(self, *exc) -> None:
-        if not self.done and self.tmp is not None:
+        if self.done:
+            return
+        if self.tmp is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
-            _remove_empty([d for d in self.made if d.exists()])
+        elif self.outdir.parent.is_dir():  # made, but stopped before it was named
+            for d in self.outdir.parent.glob(self.prefix + "*"):
+                shutil.rmtree(d, ignore_errors=True)
+        _remove_empty([d for d in self.made if d.exists()])
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})

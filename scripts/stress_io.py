@@ -267,7 +267,16 @@ def signal_when(d: Path, args: list[str], ready, sig: int) -> tuple[int, str, st
 
 
 def partial(d: Path) -> bool:
+    """A command's hidden staging directory is there (it is writing its outputs)."""
     return any(".partial-" in p.name for p in d.iterdir())
+
+
+def clear_partial(d: Path) -> None:
+    """Remove staging directories a failed case left (reported already), so that the next
+    case starts clean."""
+    for p in d.iterdir():
+        if ".partial-" in p.name:
+            shutil.rmtree(p, ignore_errors=True)
 
 
 def new_surfaces(work: Path, ref: Path, add) -> None:  # noqa: ANN001
@@ -382,9 +391,9 @@ def new_surfaces(work: Path, ref: Path, add) -> None:  # noqa: ANN001
     )
     d = place("read-only place")
     before = tree(d)
-    rc, msg, _ = cdsim("sweep", "grid.yaml", "-o", "/proc/cdsim-stress/out", cwd=d)
+    rc, msg, _ = cdsim("sweep", "grid.yaml", "-o", "/sys/cdsim-stress/out", cwd=d)
     add(
-        "-o a place that cannot be written (/proc)",
+        "-o a place without permission (/sys)",
         rc,
         msg,
         leftover(d, before),
@@ -537,6 +546,15 @@ def new_surfaces(work: Path, ref: Path, add) -> None:  # noqa: ANN001
         command="ensemble",
         expect=2,
     )
+    rc, msg, _ = cdsim("ensemble", "out", "-o", "/sys/cdsim-stress/e", cwd=d)
+    add(
+        "-o a place without permission (/sys)",
+        rc,
+        msg,
+        leftover(d, before),
+        command="ensemble",
+        expect=2,
+    )
     rc, msg, _ = cdsim("ensemble", "out", "-o", "late", "--eq-from", "5", "--strict", cwd=d)
     warned = LAST_STDERR["text"].count("none of its members have a biaxial record")
     add(
@@ -613,12 +631,12 @@ def new_surfaces(work: Path, ref: Path, add) -> None:  # noqa: ANN001
             command,
             "ref.h5",
             "-o",
-            "/proc/cdsim-stress/o" + (".gif" if command == "movie" else ""),
+            "/sys/cdsim-stress/o" + (".gif" if command == "movie" else ""),
             *extra,
             cwd=d,
         )
         add(
-            "-o a place that cannot be written (/proc)",
+            "-o a place without permission (/sys)",
             rc,
             msg,
             leftover(d, before),
@@ -645,11 +663,13 @@ def new_surfaces(work: Path, ref: Path, add) -> None:  # noqa: ANN001
                 note = "; the outputs were complete" + (
                     "" if "complete" in msg else ", the message does not say so: MISSING"
                 )
+            left = leftover(d, before)
+            clear_partial(d)
             add(
                 f"{signal.Signals(sig).name} while it writes",
                 rc,
                 msg,
-                leftover(d, before) + note,
+                left + note,
                 command=command,
                 expect=128 + sig,
                 stderr=err,

@@ -613,3 +613,43 @@ def test_a_signal_that_lands_in_a_finalizer_still_stops_the_command(prep, tmp_pa
     rc, err = _cli("analyze", "prep.h5")
     assert rc == 143 and "interrupted (SIGTERM): nothing was written" in err
     assert "Exception ignored" not in err and _tree(tmp_path) == ["prep.h5"]
+
+
+def test_cdsim_alone_shows_its_help_not_an_error(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(main, [], prog_name="cdsim")
+    text = res.stdout + res.stderr
+    assert "Usage: cdsim" in text and "Commands:" in text and "error:" not in text
+
+
+@pytest.mark.parametrize("command", ["analyze", "figures", "export", "sweep", "ensemble"])
+def test_a_place_without_permission_is_one_line_and_status_2(swept, tmp_path, monkeypatch,
+                                                             command):  # fmt: skip
+    """/sys refuses even root a new directory (EPERM), as a read-only place does."""
+    d = tmp_path / "s"
+    shutil.copytree(swept, d)
+    monkeypatch.chdir(d)
+    before = _tree(d)
+    first = {"sweep": "grid.yaml", "ensemble": "out"}.get(command, "prep.h5")
+    rc, err = _cli(command, first, "-o", "/sys/cdsim-no-such/out")
+    assert rc == 2 and "/sys/cdsim-no-such" in _one_error(err)
+    assert "not permitted" in err and _tree(d) == before
+
+
+def test_a_signal_as_the_staging_directory_is_made_leaves_nothing(prep, tmp_path, monkeypatch):
+    """The signal lands right after the hidden directory exists, before the with block
+    (whose __exit__ then never runs): the staging directory went with it."""
+    import tempfile
+
+    shutil.copy(prep / "prep.h5", tmp_path / "prep.h5")
+    real = tempfile.mkdtemp
+
+    def mkdtemp(*a, **k):  # noqa: ANN002, ANN003, ANN202
+        real(*a, **k)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(tempfile, "mkdtemp", mkdtemp)
+    monkeypatch.chdir(tmp_path)
+    rc, err = _cli("export", "prep.h5", "-o", "new/vtk")
+    assert rc == 130 and "nothing was written" in err
+    assert _tree(tmp_path) == ["prep.h5"]
