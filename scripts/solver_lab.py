@@ -74,9 +74,12 @@ def force_errors(p, r: np.ndarray, r_ref: np.ndarray) -> tuple[float, float]:
 
 
 def lab(path: str, methods: list[str], max_work: float, floor: float, ref_sweeps: int,
-        quiet: bool = False) -> tuple[list[dict], dict]:  # fmt: skip
-    """Run the methods on one problem file; returns (rows, context)."""
+        quiet: bool = False, zero_start: bool = False) -> tuple[list[dict], dict]:  # fmt: skip
+    """Run the methods on one problem file; returns (rows, context). zero_start: every
+    method (and the reference) from r = 0 instead of the warm start."""
     p, engine, info = read_problem(path)
+    if zero_start:
+        p.r0 = np.zeros_like(p.r0)
     P = lm.Problem(p)
     P.r0 = p.r0
     t0 = time.perf_counter()
@@ -143,9 +146,10 @@ def main() -> None:
     ap.add_argument("--max-work", type=float, default=20000)
     ap.add_argument("--floor", type=float, default=1e-7)
     ap.add_argument("--ref-sweeps", type=int, default=40000)
+    ap.add_argument("--zero-start", action="store_true", help="start from r = 0")
     a = ap.parse_args()
     for path in a.problems:
-        lab(path, a.methods, a.max_work, a.floor, a.ref_sweeps)
+        lab(path, a.methods, a.max_work, a.floor, a.ref_sweeps, zero_start=a.zero_start)
 
 
 if __name__ == "__main__":
