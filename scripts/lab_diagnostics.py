@@ -78,14 +78,51 @@ def active_set(p, P: lm.Problem, sweeps: int) -> None:
               f"projected step {P.residual(trial):.3e}")  # fmt: skip
 
 
+def stop_rule(p, P: lm.Problem, target: float, max_sweeps: int = 20000) -> None:
+    """Sweeps and quad norm where each method first reaches target (natural map)."""
+    out = []
+    for name in ("nlgs", "nncg"):
+        x = p.r0.copy()
+        prev = None
+        found = None
+        for it in range(1, max_sweeps + 1):
+            before = x.copy()
+            quad = P.sweep(x)
+            if name == "nncg":
+                g = before - x
+                if prev is not None:
+                    beta = (g @ g) / (prev[0] @ prev[0]) if prev[0] @ prev[0] > 0 else 0.0
+                    if beta > 1.0:
+                        pdir = np.zeros_like(x)
+                    else:
+                        x += beta * prev[1]
+                        pdir = beta * prev[1] - g
+                else:
+                    pdir = -g
+                prev = (g, pdir)
+            if P.residual(x) < target:
+                found = (it, quad)
+                break
+        out.append(f"{name} {found[0] if found else '-'} sweeps, quad {found[1]:.2e}"
+                   if found else f"{name} not within {max_sweeps}")  # fmt: skip
+    print("; ".join(out))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("what", choices=("trace", "velocity", "active-set"))
-    ap.add_argument("problem")
+    ap.add_argument("what", choices=("trace", "velocity", "active-set", "stop-rule"))
+    ap.add_argument("problem", nargs="+")
+    ap.add_argument("--target", type=float, default=3.5e-5)
     ap.add_argument("--sweeps", type=int, default=2000)
     ap.add_argument("--ref-work", type=float, default=20000)
     a = ap.parse_args()
-    p, _, _ = read_problem(a.problem)
+    if a.what == "stop-rule":
+        for path in a.problem:
+            p, _, _ = read_problem(path)
+            print(f"{Path(path).stem}: ", end="")
+            stop_rule(p, lm.Problem(p), a.target)
+        return
+    p, _, _ = read_problem(a.problem[0])
     P = lm.Problem(p)
     if a.what == "trace":
         trace(p, P, a.sweeps)
