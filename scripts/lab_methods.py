@@ -271,7 +271,8 @@ def apgd(P: Problem, r0: np.ndarray, power_iterations: int = 30, safety: float =
 
 
 def nncg(P: Problem, r0: np.ndarray, omega: float = 1.0, symmetric: bool = False,
-         polak_ribiere: bool = False, weighted: bool = False):  # fmt: skip
+         polak_ribiere: bool = False, weighted: bool = False,
+         update_cost: float = 0.5):  # fmt: skip
     """NNCG (Silcowitz, Niebe and Erleben 2010) over NLGS sweeps.
 
     x_{k+1} = PGS(x_k) (symmetric: a forward and a backward pass), g_k = x_k - x_{k+1},
@@ -318,7 +319,7 @@ def nncg(P: Problem, r0: np.ndarray, omega: float = 1.0, symmetric: bool = False
         else:
             x += beta * p
             p = beta * p - grad
-            work += 0.5  # the body form's velocity update for beta p
+            work += update_cost  # the body form's velocity update for beta p
         g2 = g2_new
         yield work, x
 
@@ -392,6 +393,7 @@ METHODS = {
     "nncg-symmetric": lambda P, r0: nncg(P, r0, symmetric=True),
     "nncg-relax1.3": lambda P, r0: nncg(P, r0, omega=1.3),
     "nncg-w": lambda P, r0: nncg(P, r0, weighted=True),
+    "nncg-sweeps": lambda P, r0: nncg(P, r0, update_cost=0.0),
     "pgs-sm": lambda P, r0: pgs_sm(P, r0),
 }
 
