@@ -202,7 +202,10 @@ def nlgs(P: Problem, r0: np.ndarray, omega: float = 1.0, order: str = "forward",
     rng = np.random.default_rng(seed)
     work = 0.0
     while True:
-        if order == "symmetric":
+        if order == "force":  # the strong network first (warm-start normal impulses)
+            P.sweep(r, force_order(r0), omega)
+            work += 1.0
+        elif order == "symmetric":
             P.sweep(r, P.forward, omega)
             P.sweep(r, P.backward, omega)
             work += 2.0
@@ -213,6 +216,11 @@ def nlgs(P: Problem, r0: np.ndarray, omega: float = 1.0, order: str = "forward",
             P.sweep(r, P.forward, omega)
             work += 1.0
         yield work, r
+
+
+def force_order(r0: np.ndarray) -> np.ndarray:
+    """The points by decreasing warm-start normal impulse (an order along force chains)."""
+    return np.argsort(-r0[0::2], kind="stable").astype(np.int64)
 
 
 def nlgs_engine_count(P: Problem, r0: np.ndarray, tol: float, max_iter: int) -> tuple[int, float]:
@@ -272,7 +280,7 @@ def apgd(P: Problem, r0: np.ndarray, power_iterations: int = 30, safety: float =
 
 def nncg(P: Problem, r0: np.ndarray, omega: float = 1.0, symmetric: bool = False,
          polak_ribiere: bool = False, weighted: bool = False,
-         update_cost: float = 0.5):  # fmt: skip
+         update_cost: float = 0.5, order: np.ndarray | None = None):  # fmt: skip
     """NNCG (Silcowitz, Niebe and Erleben 2010) over NLGS sweeps.
 
     x_{k+1} = PGS(x_k) (symmetric: a forward and a backward pass), g_k = x_k - x_{k+1},
@@ -289,9 +297,11 @@ def nncg(P: Problem, r0: np.ndarray, omega: float = 1.0, symmetric: bool = False
     x = r0.copy()
     work = 0.0
 
+    perm = P.forward if order is None else order
+
     def pgs(x):
         nonlocal work
-        P.sweep(x, P.forward, omega)
+        P.sweep(x, perm, omega)
         work += 1.0
         if symmetric:
             P.sweep(x, P.backward, omega)
@@ -394,6 +404,8 @@ METHODS = {
     "nncg-relax1.3": lambda P, r0: nncg(P, r0, omega=1.3),
     "nncg-w": lambda P, r0: nncg(P, r0, weighted=True),
     "nncg-sweeps": lambda P, r0: nncg(P, r0, update_cost=0.0),
+    "nlgs-force-order": lambda P, r0: nlgs(P, r0, order="force"),
+    "nncg-force-order": lambda P, r0: nncg(P, r0, order=force_order(r0)),
     "pgs-sm": lambda P, r0: pgs_sm(P, r0),
 }
 
