@@ -36,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from export_problem import record_step  # noqa: E402
 
 from cdsim.engine import simulate  # noqa: E402
-from cdsim.engine.codes import METHOD_NAMES, NORM_NATURAL  # noqa: E402
+from cdsim.engine.codes import METHOD_NAMES, NORM_NATURAL, NORM_QUAD  # noqa: E402
 from cdsim.protocol.stages import BOTTOM, LEFT, RIGHT, TOP, box_dimensions  # noqa: E402
 
 
@@ -44,10 +44,13 @@ def setting_model(model, setting: str, cap: int):
     """The model of a setting name (module docstring)."""
     if setting == "configs":
         return model
+    norm = NORM_NATURAL
+    if setting.startswith("quad:"):  # the quad norm instead of the natural map
+        norm, setting = NORM_QUAD, setting[len("quad:") :]
     name, tol = setting.split("@")
     method, _, relax = name.partition("+")
     return dataclasses.replace(
-        model, method=METHOD_NAMES.index(method), norm=NORM_NATURAL, tolerance=float(tol),
+        model, method=METHOD_NAMES.index(method), norm=norm, tolerance=float(tol),
         max_iterations=cap, relaxation=float(relax) if relax else 1.0,
     )  # fmt: skip
 
