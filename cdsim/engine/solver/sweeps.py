@@ -600,9 +600,8 @@ def nlgs_one_part(bounds, pts, fac, rn, rt, bodies, walls, opts):
     wall_friction: False when every grain-grain / grain-wall point is
     frictionless; their points then take the normal-only update.
     """
-    if opts[7] == 1:
-        return _until_converged(False, bounds, pts, fac, rn, rt, bodies, walls, opts, 1)
-    return _until_converged(False, bounds, pts, fac, rn, rt, bodies, walls, opts, 0)
+    # the method as a run-time value: one copy of the loop (a constant would compile two)
+    return _until_converged(False, bounds, pts, fac, rn, rt, bodies, walls, opts, opts[7])
 
 
 @jit.hot
@@ -619,6 +618,5 @@ def nlgs(bounds, pts, fac, rn, rt, bodies, walls, opts):
     a fixed order (:func:`sums_residual`), so one thread or two give the same
     residual.
     """
-    if opts[7] == 1:
-        return _until_converged(True, bounds, pts, fac, rn, rt, bodies, walls, opts, 1)
-    return _until_converged(True, bounds, pts, fac, rn, rt, bodies, walls, opts, 0)
+    # the method as a run-time value: one copy of the loop (a constant would compile two)
+    return _until_converged(True, bounds, pts, fac, rn, rt, bodies, walls, opts, opts[7])
