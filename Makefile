@@ -96,8 +96,8 @@ front: $(STAMP)
 ## make scatter: why twins of one packing scatter, one engine choice switched per setting
 ## (BENCHMARKS.md, "Why twins scatter"); resumable: run it again to continue
 SCATTER_SWEEPS := scatter-pentagons scatter-pentagons-switches scatter-disks \
-	scatter-pentagons-more scatter-pentagons-recovery
-SCATTER_S1 := runs/sweeps/scatter-pentagons+runs/sweeps/scatter-pentagons-more+runs/sweeps/scatter-pentagons-switches+runs/sweeps/scatter-pentagons-recovery
+	scatter-pentagons-more scatter-pentagons-recovery scatter-pentagons-recovery-more
+SCATTER_S1 := runs/sweeps/scatter-pentagons+runs/sweeps/scatter-pentagons-more+runs/sweeps/scatter-pentagons-switches+runs/sweeps/scatter-pentagons-recovery+runs/sweeps/scatter-pentagons-recovery-more
 scatter: $(STAMP)
 	@mkdir -p runs/scatter
 	for s in pentagons disks; do f=runs/scatter/compacted-$$s.h5; \

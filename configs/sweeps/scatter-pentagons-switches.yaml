@@ -1,5 +1,7 @@
-# The scatter benchmark, S1: the switches scatter-pentagons.yaml's engine had no key for (the
-# warm start, the gap law, the edge-to-edge pair's points); the same
+# The scatter benchmark, S1: the gap law, a switch scatter-pentagons.yaml's engine had no key
+# for. Not run to the end (BENCHMARKS.md, "Why twins scatter"): solver.warm_start false (from
+# zero impulses every step stops at the 2000-sweep cap) and solver.edge_edge_points 1 (one
+# twin: 5 times the sweeps a step, the pairs chattering between one point and two); the same
 # start, twins and shear as scatter-pentagons.yaml, whose baseline they compare with
 # (scripts/scatter.py runs/sweeps/scatter-pentagons+runs/sweeps/scatter-pentagons-switches).
 base: bases/pentagons-shear-from.yaml
@@ -8,7 +10,5 @@ set:
   initial.record: compaction
   stages.shear.until.eq: 0.3
 settings:
-  - {solver.warm_start: false}                                # every solve from zero impulses
   - {solver.open_gap_term: false}                             # Moreau's law alone
-  - {solver.edge_edge_points: 1}                              # one point at the overlap's centre
 replicas: {seeds: [1, 2, 3, 4, 5, 6, 7, 8], perturb: 1.0e-6}
