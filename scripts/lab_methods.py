@@ -46,6 +46,7 @@ from scipy.sparse.linalg import lsmr
 from cdsim.engine import jit
 from cdsim.engine.solver.local import local_solve
 from cdsim.engine.solver.problem import project_cone
+from cdsim.engine.solver.residual import point_residual2
 
 
 @jit.hot
@@ -130,25 +131,9 @@ def natural_map(n_c, indptr, indices, data, q, mu, wnn, r, e):
             ut += data[p] * r[indices[p]]
         rn = r[2 * k]
         rt = r[2 * k + 1]
-        m = mu[k]
-        rho = 1.0 / wnn[k]
-        xn = rn - rho * (un + m * abs(ut))
-        xt = rt - rho * ut
-        at = abs(xt)
-        if at <= m * xn and xn >= 0.0:
-            pn = xn
-            pt = xt
-        elif xn + m * at <= 0.0:
-            pn = 0.0
-            pt = 0.0
-        else:
-            al = (xn + m * at) / (1.0 + m * m)
-            pn = al
-            pt = al * m if xt > 0.0 else -al * m
-        dn = rn - pn
-        dt = rt - pt
-        e[k] = np.sqrt(dn * dn + dt * dt)
-        tot += dn * dn + dt * dt
+        e2 = point_residual2(rn, rt, un, ut, mu[k], 1.0 / wnn[k])  # the engine's point formula
+        e[k] = np.sqrt(e2)
+        tot += e2
         rr += rn * rn + rt * rt
     if rr > 0.0:
         return np.sqrt(tot / rr)

@@ -28,6 +28,7 @@ from cdsim.engine.solver.residual import natural_value, point_residual2
         ((1.0, 0.2), (0.0, 0.1), 0.5, 1.0, 0.0125),  # inside the cone but slipping
         ((2.0, 0.0), (-1.0, 0.0), 0.0, 0.5, 0.25),  # frictionless, rho 0.5: e = (-0.5, 0)
         ((1.0, 0.3), (0.0, 0.0), 0.0, 1.0, 0.09),  # frictionless with a tangential impulse
+        ((0.0, 0.0), (1.0, 0.0), 0.0, 1.0, 0.0),  # frictionless, open, no slip: z_t = 0 exactly
     ],
 )
 def test_point_residual_by_hand(r, u, mu, rho, expected):
@@ -175,6 +176,7 @@ def test_natural_norm_stops_below_its_tolerance(settled, name):
     simulate.step(m, d)
     assert d.converged and d.iterations > 1
     assert d.residual < 1e-6
+    assert d.residual == pytest.approx(_brute_residual(m, d), rel=1e-9)  # the stop's value
     assert d.natural_residual == d.residual
     # one sweep fewer had not got there: the stop is the first sweep below the tolerance
     m2 = dataclasses.replace(m, max_iterations=d.iterations - 1)

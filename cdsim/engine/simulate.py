@@ -32,7 +32,7 @@ import numba
 import numpy as np
 
 from . import collide, jit, partition, projection, solver, sync
-from .codes import METHOD_NLGS
+from .codes import METHOD_NLGS, NORM_NATURAL
 from .contacts import ContactBuffer, contact_keys
 from .model import Data, Model, wall_velocity_modes
 
@@ -494,8 +494,11 @@ def solve(model: Model, data: Data) -> None:
     else:  # one part: grain-grain points [0, b[1]), then every wall point
         kernel = solver.nlgs_one_part
     it, res, ok = kernel(b, pts, work.fac, work.rn, work.rt, args_v, args_w, opts)
-    sum_e, sum_r = solver.natural_terms(nc, pts, work.rn, work.rt, args_v, args_w)
-    data.natural_residual = float(solver.natural_value(sum_e, sum_r))
+    if model.norm == NORM_NATURAL:  # the sweeps' own norm: the last sweep's residual
+        data.natural_residual = float(res)
+    else:
+        sum_e, sum_r = solver.natural_terms(nc, pts, work.rn, work.rt, args_v, args_w)
+        data.natural_residual = float(solver.natural_value(sum_e, sum_r))
     _scatter_bodies(data, work, args_v)
     data.iterations = int(it)
     data.residual = float(res)

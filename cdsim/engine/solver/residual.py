@@ -43,7 +43,7 @@ def point_residual2(rn, rt, un, ut, mu, rho):
     zn = rn - rho * (un + mu * abs(ut))
     zt = rt - rho * ut
     azt = abs(zt)
-    if azt <= mu * zn:
+    if azt <= mu * zn and zn >= 0.0:  # (zn >= 0: mu = 0 with z_t = 0 exactly)
         pn = zn
         pt = zt
     elif mu * azt <= -zn:
