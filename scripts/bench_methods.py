@@ -37,7 +37,7 @@ from export_problem import record_step  # noqa: E402
 
 from cdsim.engine import simulate  # noqa: E402
 from cdsim.engine.codes import METHOD_NAMES, NORM_NATURAL, NORM_QUAD  # noqa: E402
-from cdsim.protocol.stages import BOTTOM, LEFT, RIGHT, TOP, box_dimensions  # noqa: E402
+from cdsim.protocol.stages import box_dimensions, wall_stresses  # noqa: E402
 
 
 def setting_model(model, setting: str, cap: int):
@@ -56,12 +56,9 @@ def setting_model(model, setting: str, cap: int):
 
 
 def walls_q_over_p(data) -> float:
-    """q/p of the box from its walls' forces (cdsim.protocol.stages' LEFT, RIGHT, BOTTOM,
-    TOP), as StepProblem.wall_q_over_p."""
-    width, height = box_dimensions(data)
-    f = data.wall_reaction
-    sxx = 0.5 * (f[LEFT, 0] - f[RIGHT, 0]) / height
-    syy = 0.5 * (f[BOTTOM, 1] - f[TOP, 1]) / width
+    """q/p of the box from its walls' stresses (cdsim.protocol.stages.wall_stresses), as
+    the stage driver's q_over_p_walls."""
+    sxx, syy = wall_stresses(data, *box_dimensions(data))
     return float(abs(syy - sxx) / (sxx + syy)) if sxx + syy > 0 else 0.0
 
 

@@ -26,7 +26,6 @@ sweep order, so an NLGS over W's rows in index order sweeps as the engine does.
 from __future__ import annotations
 
 import argparse
-import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -35,21 +34,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from cdsim import read_run
-from cdsim.config import IsotropicStage, load_config
+from cdsim.config import load_config
 from cdsim.engine import simulate
 from cdsim.engine.solver.problem import StepProblem, step_problem
-from cdsim.protocol.stages import (
-    RIGHT,
-    TOP,
-    StageState,
-    auto_strain_rate,
-    box_dimensions,
-    jammed_share,
-    relax_to_homothetic,
-    set_box_forces,
-    stage_model,
-    start_stage,
-)
+from cdsim.protocol.stages import StageState, drive_box, phase0_drive, stage_model, start_stage
 from cdsim.run import build_scene, restore_state
 
 
@@ -83,28 +71,8 @@ def record_step(config_path: str | Path, run_path: str | Path, k: int = -1):
         model = stage_model(scene.model, spec.kind, scene.wall_mass, 0 if new else st.phase)
         if new:
             start_stage(model, data, spec.kind, st, getattr(spec, "velocity", 0.0))
-        set_box_forces(model, data, spec.confining_stress)
-        if spec.kind == "isotropic" and st.phase == 0:  # run_stage's phase-0 wall drive
-            width, height = box_dimensions(data)
-            r = data.wall_reaction
-            s_right = -r[RIGHT, 0] / height / spec.confining_stress
-            s_top = -r[TOP, 1] / width / spec.confining_stress
-            if (
-                s_right >= spec.stress_control_from
-                and s_top >= spec.stress_control_from
-                and jammed_share(model, data) >= 0.5
-            ):
-                st.phase = 1
-                model = stage_model(scene.model, spec.kind, scene.wall_mass, 1)
-                data.wall_vx[RIGHT] = data.wall_vy[TOP] = 0.0
-            else:
-                assert isinstance(spec, IsotropicStage)
-                rate = spec.strain_rate or auto_strain_rate(scene.model, st.l0, st.h0)
-                data.wall_vx[RIGHT] = -rate * width * min(1.0, max(0.02, 1.0 - s_right))
-                data.wall_vy[TOP] = -rate * height * min(1.0, max(0.02, 1.0 - s_top))
-                if spec.relaxation_time > 0.0:
-                    relax_to_homothetic(data, width, height,
-                                        math.exp(-model.dt / spec.relaxation_time))  # fmt: skip
+        rate, keep = phase0_drive(scene.model, spec, st)  # run_stage's drive before a step
+        model = drive_box(model, scene.model, data, spec, st, scene.wall_mass, rate, keep)
     model = replace(model, threads=1)
     info = {"record": kk, "step": int(data.step) + 1, "stage": spec.name, "kind": spec.kind,
             "phase": int(st.phase), "config": str(config_path), "run": str(run_path)}  # fmt: skip

@@ -32,41 +32,9 @@ BIN = Path(sys.executable).parent
 CDSIM = str(BIN / "cdsim")
 TIMEOUT = 240
 
-PREP = """\
-name: hostile-prep
-seed: 5
-density: 2600.0
-friction: {grain_grain: 0.4, grain_wall: 0.0}
-sample:
-  shape: disk
-  count: 16
-  size_classes:
-    - {diameter: 0.025, fraction: 0.6}
-    - {diameter: 0.03, fraction: 0.4}
-solver: {dt: 1.0e-3, tolerance: 1.0e-4, max_iterations: 500, gap_recovery_time: 0.05}
-stages:
-  - name: compaction
-    kind: isotropic
-    confining_stress: 1.0e4
-    max_duration: 0.15
-    until: {kinetic_energy: 1.0e-5, stress_error: 0.02, checks: 2, check_every: 10}
-output: {every: 10}
-"""
-SHEAR = """\
-name: hostile-shear
-seed: 5
-density: 2600.0
-friction: {grain_grain: 0.4, grain_wall: 0.0}
-initial: {run: prep.h5}
-solver: {dt: 1.0e-3, tolerance: 1.0e-4, max_iterations: 500, gap_recovery_time: 0.05}
-stages:
-  - name: shear
-    kind: biaxial
-    confining_stress: 1.0e4
-    velocity: 0.05
-    until: {eq: 0.02}
-output: {every: 10}
-"""
+EXAMPLES = Path(__file__).resolve().parents[1] / "configs" / "examples"
+PREP = (EXAMPLES / "sweep-prep.yaml").read_text()
+SHEAR = (EXAMPLES / "sweep-shear.yaml").read_text()
 GRID = "base: shear.yaml\ngrid:\n  gravity: [[0.0, 0.0], [0.0, -1.0]]\n"
 
 

@@ -259,6 +259,53 @@ def start_stage(model: Model, data: Data, kind: str, state: StageState, velocity
     state.phase = 0 if kind == "isotropic" else 1
 
 
+def phase0_drive(base: Model, spec: StageSpec, state: StageState) -> tuple[float, float]:
+    """(rate, keep) of an isotropic stage's phase 0 for :func:`drive_box`: the walls'
+    strain rate (1/s; the config's, or :func:`auto_strain_rate`) and the share of the
+    grains' non-homothetic velocity kept a step (exp(-dt / relaxation_time); 1: none).
+    (0, 1) for the other kinds."""
+    if not isinstance(spec, IsotropicStage):
+        return 0.0, 1.0
+    rate = spec.strain_rate or auto_strain_rate(base, state.l0, state.h0)
+    keep = math.exp(-base.dt / spec.relaxation_time) if spec.relaxation_time > 0.0 else 1.0
+    return rate, keep
+
+
+def drive_box(
+    model: Model, base: Model, data: Data, spec: StageSpec, state: StageState,
+    wall_mass: np.ndarray | None, rate: float, keep: float,
+) -> Model:  # fmt: skip
+    """A box stage's drive before a step; returns the model of the step.
+
+    The force-driven walls get the confining stress (:func:`set_box_forces`). In an
+    isotropic stage's phase 0 the right and top walls close in at ``rate`` (1/s), slowed
+    as their stress nears the confining one, the grains relaxed toward the homothetic
+    field by ``keep`` a step; once both walls carry stress_control_from x the confining
+    stress and JAMMED_SHARE of the grains are jammed, phase 1 begins: the walls at rest,
+    then stress-controlled (:func:`stage_model` of ``base`` with phase 1).
+    """
+    set_box_forces(model, data, spec.confining_stress)
+    if spec.kind != "isotropic" or state.phase != 0:
+        return model
+    width, height = box_dimensions(data)
+    r = data.wall_reaction
+    s_right = -r[RIGHT, 0] / height / spec.confining_stress
+    s_top = -r[TOP, 1] / width / spec.confining_stress
+    if (
+        s_right >= spec.stress_control_from
+        and s_top >= spec.stress_control_from
+        and jammed_share(model, data) >= JAMMED_SHARE
+    ):
+        state.phase = 1
+        data.wall_vx[RIGHT] = data.wall_vy[TOP] = 0.0
+        return stage_model(base, spec.kind, wall_mass, 1)
+    data.wall_vx[RIGHT] = -rate * width * min(1.0, max(0.02, 1.0 - s_right))
+    data.wall_vy[TOP] = -rate * height * min(1.0, max(0.02, 1.0 - s_top))
+    if keep < 1.0:
+        relax_to_homothetic(data, width, height, keep)
+    return model
+
+
 def run_stage(
     model: Model,
     data: Data,
@@ -287,33 +334,10 @@ def run_stage(
     h = model.dt
     warned = False
     warnings: list[str] = []  # issued since the last record, reported with the next one
-    rate = 0.0
-    keep = 1.0  # phase 0's relaxation of the grains toward the homothetic field, per step
-    if isinstance(spec, IsotropicStage):
-        rate = spec.strain_rate or auto_strain_rate(base, state.l0, state.h0)
-        if spec.relaxation_time > 0.0:
-            keep = math.exp(-h / spec.relaxation_time)
+    rate, keep = phase0_drive(base, spec, state)
     while not state.done:
         if box:
-            set_box_forces(model, data, spec.confining_stress)
-        if kind == "isotropic" and state.phase == 0:
-            width, height = box_dimensions(data)
-            r = data.wall_reaction
-            s_right = -r[RIGHT, 0] / height / spec.confining_stress
-            s_top = -r[TOP, 1] / width / spec.confining_stress
-            if (
-                s_right >= spec.stress_control_from
-                and s_top >= spec.stress_control_from
-                and jammed_share(model, data) >= JAMMED_SHARE
-            ):
-                state.phase = 1
-                model = stage_model(base, kind, wall_mass, 1)
-                data.wall_vx[RIGHT] = data.wall_vy[TOP] = 0.0
-            else:
-                data.wall_vx[RIGHT] = -rate * width * min(1.0, max(0.02, 1.0 - s_right))
-                data.wall_vy[TOP] = -rate * height * min(1.0, max(0.02, 1.0 - s_top))
-                if keep < 1.0:
-                    relax_to_homothetic(data, width, height, keep)
+            model = drive_box(model, base, data, spec, state, wall_mass, rate, keep)
         step(model, data)
         state.steps += 1
         stage_time = data.time - state.start_time
