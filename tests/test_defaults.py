@@ -1,4 +1,5 @@
-"""One home for every default: a schema default written as a literal elsewhere in cdsim/ fails.
+"""One home for every default: a schema default written as a literal elsewhere in cdsim/ or
+scripts/ fails.
 
 The schema (cdsim/config/schema.py: the ``DEFAULT_*`` constants and the dataclasses' field
 defaults) is the one place a default is written; io and analysis read a run's values from
@@ -10,7 +11,9 @@ scan reads the AST of every other module of cdsim/ and flags a number equal to a
   or an assignment to a name containing the key (``MAX_ITERATIONS_DEFAULT = 10000``; keys
   of five letters or more);
 - anywhere, for a value no other quantity shares by chance: one with two or more
-  significant digits (``1.666e-4``).
+  significant digits (``1.666e-4``), as a number or written in a string that is not a
+  docstring (a YAML template's ``tolerance: 1.666e-4``; docstrings and comments may quote
+  the value).
 
 Round numbers (0.01, 0.9, 1e-3 ...) stand for other quantities too (a line width, a
 threshold), so alone they are not flagged: only where the code names the key.
@@ -20,14 +23,18 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from cdsim.config import schema
 
-ROOT = Path(__file__).resolve().parent.parent / "cdsim"
+REPO = Path(__file__).resolve().parent.parent
+ROOT = REPO / "cdsim"
 SCHEMA = ROOT / "config" / "schema.py"
+SCANNED = [p for d in (ROOT, REPO / "scripts") for p in sorted(d.rglob("*.py")) if p != SCHEMA]
 
 
 def schema_defaults() -> dict[str, float]:
@@ -64,10 +71,37 @@ def _number(node: ast.AST | None) -> float | None:
     return None
 
 
+def spellings(value: float) -> set[str]:
+    """How a number may be written in a text: 1.666e-4, 1.666e-04, 0.0001666, 1.666E-4."""
+    out = {repr(value), f"{value:g}", f"{value:.12g}", np.format_float_positional(value)}
+    mantissa, exponent = f"{value:e}".split("e")
+    mantissa = mantissa.rstrip("0").rstrip(".")
+    out |= {f"{mantissa}e{int(exponent)}", f"{mantissa}e{exponent}"}
+    return out | {t.upper() for t in out}
+
+
+def _docstrings(tree: ast.AST) -> set[int]:
+    """ids of the string constants that are docstrings (a module's, class's or function's)."""
+    out = set()
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if isinstance(body, list) and body and isinstance(body[0], ast.Expr):
+            value = body[0].value
+            if isinstance(value, ast.Constant) and isinstance(value.value, str):
+                out.add(id(value))
+    return out
+
+
+def _in_text(text: str, spelled: set[str]) -> bool:
+    """One of the spellings stands in the text as a number of its own (not 1.666e-45)."""
+    return any(re.search(rf"(?<![\w.]){re.escape(t)}(?![\w.])", text) for t in spelled)
+
+
 def copies(source: str, defaults: dict[str, float]) -> list[tuple[int, str, float]]:
     """(line, key, value) of each default of ``defaults`` the source writes as a literal."""
     found = []
     keys = sorted(defaults, key=len, reverse=True)
+    written = {k: spellings(v) for k, v in defaults.items() if distinctive(v)}
 
     def named(key: str | None, node: ast.AST | None, part: bool = False) -> None:
         """``part``: the key may be part of the name (a constant's name)."""
@@ -81,7 +115,14 @@ def copies(source: str, defaults: dict[str, float]) -> list[tuple[int, str, floa
                 return
 
     tree = ast.parse(source)
+    docstrings = _docstrings(tree)
     for node in ast.walk(tree):
+        text = node.value if isinstance(node, ast.Constant) else None
+        if isinstance(text, str) and id(node) not in docstrings:
+            for k, spelled in written.items():
+                if _in_text(text, spelled):
+                    found.append((node.lineno, k, defaults[k]))
+                    break
         if isinstance(node, ast.keyword):
             named(node.arg, node.value)
         elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
@@ -133,6 +174,8 @@ def test_the_scan_knows_the_schema_defaults():
         "run(theta=0.5)\n",
         "ROW = {'max_iterations': 10000}\n",
         "getattr(spec, 'stress_control_from', 0.9)\n",
+        'TEXT = """\nsolver: {dt: 1.0e-3, tolerance: 1.666e-4}\n"""\n',
+        "ARGS = ['--tol', '0.0001666']\n",
     ],
 )
 def test_the_scan_catches_a_copied_default(source):
@@ -145,12 +188,20 @@ def test_the_scan_leaves_other_quantities_alone():
     assert copies(source, schema_defaults()) == []
 
 
-@pytest.mark.parametrize(
-    "path", [p for p in sorted(ROOT.rglob("*.py")) if p != SCHEMA], ids=lambda p: str(p)
-)
+def test_the_scan_leaves_docstrings_and_other_numbers_in_strings_alone():
+    source = (
+        '"""A benchmark at the default tolerance 1.666e-4."""\n'
+        "def f():\n"
+        '    """At 1.666e-4."""\n'
+        "    return 'tolerance: 5.0e-5, dt: 1.6660e-3, x1.666e-45'\n"
+    )
+    assert copies(source, schema_defaults()) == []
+
+
+@pytest.mark.parametrize("path", SCANNED, ids=lambda p: str(p.relative_to(REPO)))
 def test_no_schema_default_is_written_outside_the_schema(path):
     found = copies(path.read_text(encoding="utf-8"), schema_defaults())
-    where = [f"{path.relative_to(ROOT.parent)}:{line}: {value:g} (the default of {key})"
+    where = [f"{path.relative_to(REPO)}:{line}: {value:g} (the default of {key})"
              for line, key, value in found]  # fmt: skip
     assert not where, "import it from cdsim.config, or read the run's resolved config:\n" + (
         "\n".join(where)

@@ -129,7 +129,7 @@ def test_nlgs_coarse_descent_and_solution(problem, lm):
     solution: the same velocities u~ = W r + q at 1e-10."""
     P = lm.Problem(problem)
     stats = []
-    gen = lm.nlgs_coarse(P, problem.r0, every=5, grid=(2, 2), modes="aniso", stats=stats)
+    gen = lm.nlgs_coarse(P, problem.r0, period=5, grid=(2, 2), modes="aniso", stats=stats)
     res, n_seen, work = np.inf, 0, 0.0
     while res > 1e-10 and work < 40000:
         work, r = next(gen)

@@ -48,6 +48,7 @@ TRACE_COLUMNS = (
     "sxx_over_sigma0", "syy_over_sigma0", "kinetic_energy", "wall_s",
 )  # fmt: skip
 
+# the solver's tolerance and theta are the schema's defaults (cdsim/config/schema.py)
 CONFIG = """
 name: bench-compaction
 seed: {seed}
@@ -62,7 +63,7 @@ sample:
     - {{diameter: 0.05, fraction: 0.16}}
   aspect_ratio: 2.0
   wall_mass: auto
-solver: {{dt: {dt}, tolerance: 1.666e-4, max_iterations: 2000, theta: 0.5,
+solver: {{dt: {dt}, max_iterations: 2000,
          gap_recovery_time: {recovery}, gap_recovery_slop: {slop}}}
 stages:
   - name: compaction

@@ -47,8 +47,8 @@ def make_method(spec: str):
         key, _, val = item.partition("=")
         if key == "grid":
             args[key] = (int(val), int(val))
-        elif key == "every":
-            args[key] = int(val)
+        elif key == "every":  # sweeps between two coarse steps
+            args["period"] = int(val)
         elif key == "omega":
             args[key] = float(val)
         elif key in ("modes", "solve", "accept", "hats"):

@@ -49,6 +49,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import lsmr
 
+from cdsim.config import DEFAULT_SEED
 from cdsim.engine import jit
 from cdsim.engine.solver.local import local_solve
 from cdsim.engine.solver.problem import project_cone
@@ -208,7 +209,9 @@ class Problem:
 # --- the methods ---------------------------------------------------------------------
 
 
-def nlgs(P: Problem, r0: np.ndarray, omega: float = 1.0, order: str = "forward", seed: int = 0):
+def nlgs(
+    P: Problem, r0: np.ndarray, omega: float = 1.0, order: str = "forward", seed: int = DEFAULT_SEED
+):
     """NLGS: one sweep per iteration (symmetric: a forward and a backward pass, work 2)."""
     r = r0.copy()
     rng = np.random.default_rng(seed)
@@ -246,7 +249,9 @@ def nlgs_engine_count(P: Problem, r0: np.ndarray, tol: float, max_iter: int) -> 
     return max_iter, res
 
 
-def _largest_eigenvalue(P: Problem, d: np.ndarray, n_it: int = 30, seed: int = 0) -> float:
+def _largest_eigenvalue(
+    P: Problem, d: np.ndarray, n_it: int = 30, seed: int = DEFAULT_SEED
+) -> float:
     """Largest eigenvalue of D^1/2 W D^1/2 (D = diag(d)) by power iteration."""
     s = np.sqrt(d)
     x = np.random.default_rng(seed).normal(size=d.size)
@@ -546,7 +551,7 @@ def mprgp_fp(P: Problem, r0: np.ndarray, inner_drop: float = 0.1, max_inner: int
         yield work, r_of(y)
 
 
-def _largest_eigenvalue_plain(A: sp.spmatrix, n_it: int, seed: int = 0) -> float:
+def _largest_eigenvalue_plain(A: sp.spmatrix, n_it: int, seed: int = DEFAULT_SEED) -> float:
     x = np.random.default_rng(seed).normal(size=A.shape[0])
     lam = 0.0
     for _ in range(n_it):
@@ -674,11 +679,11 @@ def coarse_flops(P: Problem, B: sp.csr_matrix, T: sp.csr_matrix) -> float:
     return float(6 * (B.nnz + T.nnz) + nb @ nt + T.nnz + B.nnz + nb.sum() + 6 * B.shape[0] // 2)
 
 
-def nlgs_coarse(P: Problem, r0: np.ndarray, every: int = 10, grid: tuple[int, int] = (1, 1),
+def nlgs_coarse(P: Problem, r0: np.ndarray, period: int = 10, grid: tuple[int, int] = (1, 1),
                 hats: str = "bilinear", modes: str = "iso", solve: str = "galerkin",
                 accept: str = "residual", omega: float = 1.0,
                 stats: list | None = None):  # fmt: skip
-    """NLGS sweeps with a coarse correction every ``every`` sweeps (a two-level method).
+    """NLGS sweeps with a coarse correction every ``period`` sweeps (a two-level method).
 
     After a sweep, at the iterate r with u~ = W r + q (work 1): the coarse space of
     scaled impulses B (coarse_space) and its step dr (coarse_correction); the trial
@@ -699,7 +704,7 @@ def nlgs_coarse(P: Problem, r0: np.ndarray, every: int = 10, grid: tuple[int, in
         P.sweep(r, P.forward, omega)
         work += 1.0
         n += 1
-        if n % every == 0:
+        if n % period == 0:
             u = P.W @ r + P.q
             work += 1.0
             B, T, status = coarse_space(P, r, grid, hats, modes)
@@ -725,7 +730,7 @@ def nlgs_coarse(P: Problem, r0: np.ndarray, every: int = 10, grid: tuple[int, in
         yield work, r
 
 
-COARSE_DEFAULT = {"every": 10, "grid": (4, 4), "hats": "bilinear", "modes": "aniso",
+COARSE_DEFAULT = {"period": 10, "grid": (4, 4), "hats": "bilinear", "modes": "aniso",
                   "solve": "galerkin", "accept": "residual"}  # fmt: skip
 METHODS["nlgs-coarse"] = lambda P, r0: nlgs_coarse(P, r0, **COARSE_DEFAULT)
-METHODS["nlgs-coarse-global"] = lambda P, r0: nlgs_coarse(P, r0, every=10, grid=(1, 1))
+METHODS["nlgs-coarse-global"] = lambda P, r0: nlgs_coarse(P, r0, period=10, grid=(1, 1))

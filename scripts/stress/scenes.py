@@ -70,7 +70,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cdsim.config import Friction, SolverSpec
+from cdsim.config import DEFAULT_SEED, Friction, SolverSpec
 from cdsim.engine.contacts import KIND_NAMES
 from cdsim.engine.model import (
     WALL_FIXED,
@@ -555,7 +555,7 @@ def _random_velocities(n: int, seed: int, speed: float, R: np.ndarray):
 
 
 def settling(n: int = 150, steps: int = 300, dt: float = 1e-2, presettle: int = 0,
-             seed: int = 0) -> Scene:  # fmt: skip
+             seed: int = DEFAULT_SEED) -> Scene:  # fmt: skip
     """Polydisperse disks (d 2-3 cm) falling from a loose random placement onto a floor.
 
     With `presettle` > 0 the packing first settles for that many steps at dt = 1e-3 (set-up,
@@ -584,7 +584,7 @@ def settling(n: int = 150, steps: int = 300, dt: float = 1e-2, presettle: int = 
 
 def closed_box(n: int = 250, steps: int = 400, mu: float = 0.4, ratio: float = 1.5,
                n_large: int = 0, speed: float = 1.0, fraction: float = 0.45,
-               seed: int = 0, name: str = "") -> Scene:  # fmt: skip
+               seed: int = DEFAULT_SEED, name: str = "") -> Scene:  # fmt: skip
     """Disks with random velocities in a fixed box, no gravity (closed: energy must not rise).
 
     Without `n_large`, diameters are uniform in [d, ratio d]; with it, `n_large` disks of
@@ -606,7 +606,7 @@ def closed_box(n: int = 250, steps: int = 400, mu: float = 0.4, ratio: float = 1
     return Scene(name or f"closed box mu={mu:g}", model, data, steps, closed=True)
 
 
-def mass_ratio_bed(n_small: int = 200, steps: int = 400, seed: int = 0) -> Scene:
+def mass_ratio_bed(n_small: int = 200, steps: int = 400, seed: int = DEFAULT_SEED) -> Scene:
     """Two heavy disks (mass ratio 1000: diameter ratio sqrt(1000)) dropped on a bed of light ones.
 
     Gravity; the bed is a loose random placement of small disks (d 5 mm, +-10%) in a box two
@@ -633,7 +633,7 @@ def mass_ratio_bed(n_small: int = 200, steps: int = 400, seed: int = 0) -> Scene
 
 
 def wall_impact(rows: int = 10, cols: int = 20, steps: int = 500, speed: float = 2.0,
-                dt: float = 2e-4, seed: int = 0) -> Scene:  # fmt: skip
+                dt: float = 2e-4, seed: int = DEFAULT_SEED) -> Scene:  # fmt: skip
     """A dense triangular packing (d 1.9-2 cm, pitch 2 cm) hit by a wall moving at `speed`.
 
     No gravity. The left wall has an imposed velocity `speed` along +x and starts 1 mm
@@ -667,7 +667,7 @@ def tall_column(n: int = 100, steps: int = 600, d: float = 0.02) -> Scene:
                  note="gravity: not closed")  # fmt: skip
 
 
-def pentagon_jam(n: int = 100, steps: int = 600, sigma: float = 1e4, seed: int = 0,
+def pentagon_jam(n: int = 100, steps: int = 600, sigma: float = 1e4, seed: int = DEFAULT_SEED,
                  recovery: float = 0.0, slop: float = 0.0) -> Scene:  # fmt: skip
     """Pentagons (d 2-3 cm) in a box compressed by a force-driven top wall to a jammed state.
 
@@ -706,7 +706,7 @@ def pentagon_jam(n: int = 100, steps: int = 600, sigma: float = 1e4, seed: int =
 
 
 def initial_overlaps(rows: int = 14, cols: int = 14, steps: int = 400, overlap: float = 0.1,
-                     speed: float = 0.05, seed: int = 0,
+                     speed: float = 0.05, seed: int = DEFAULT_SEED,
                      recovery: float = 0.0, slop: float = 0.0) -> Scene:  # fmt: skip
     """Equal disks on a triangular lattice, each neighbour pair and wall overlapping by 10% R.
 

@@ -95,7 +95,16 @@ import numpy as np
 import pandas as pd
 
 from cdsim.analysis import TableRun, curves
-from cdsim.config import Config, load_config, with_overrides
+from cdsim.config import (
+    DEFAULT_GAP_RECOVERY_SLOP,
+    DEFAULT_GAP_RECOVERY_TIME,
+    DEFAULT_MAX_ITERATIONS,
+    DEFAULT_RELAXATION,
+    DEFAULT_TOLERANCE,
+    Config,
+    load_config,
+    with_overrides,
+)
 from cdsim.protocol.driver import run_stages, with_solver
 from cdsim.protocol.scene import Scene, build_scene
 from cdsim.protocol.stages import stage_model
@@ -110,7 +119,7 @@ RECORD_INTERVAL = 0.03  # s of simulated time between two records
 GRID_POINTS = 151
 RESIDUAL_FRACTION = 1.0 / 3.0  # the residual state: the last third of the eq range
 QP_TARGET = 0.005  # residual-state q/p error a recommended setting must stay below
-BASE = dict(dt=1e-3, tolerance=1.666e-4, max_iterations=10000)
+BASE = dict(dt=1e-3, tolerance=DEFAULT_TOLERANCE, max_iterations=DEFAULT_MAX_ITERATIONS)
 QUANTITIES = ("q_over_p", "phi", "a", "an", "at", "p", "p_walls")
 ERROR_RMS = ("qp_rms", "phi_rms", "a_rms", "an_rms", "at_rms")
 FLOOR_FACTOR = 1.5  # "indistinguishable": errors within this factor of the noise floor
@@ -126,10 +135,10 @@ class Variant:
     dt: float
     tolerance: float
     max_iterations: int
-    perturb: int = 0  # twin: seed of the start perturbation (0: none)
-    relaxation: float = 1.0  # NLGS relaxation omega (solver.relaxation)
-    gap_recovery_time: float = 0.0  # s, solver.gap_recovery_time (position projection)
-    gap_recovery_slop: float = 0.0  # m, solver.gap_recovery_slop
+    twin_seed: int = 0  # twin: seed of the start perturbation (0: none)
+    relaxation: float = DEFAULT_RELAXATION  # NLGS relaxation omega (solver.relaxation)
+    gap_recovery_time: float = DEFAULT_GAP_RECOVERY_TIME  # s, the position projection's
+    gap_recovery_slop: float = DEFAULT_GAP_RECOVERY_SLOP  # m, solver.gap_recovery_slop
 
 
 def _variants() -> list[Variant]:
@@ -155,7 +164,7 @@ def _variants() -> list[Variant]:
             )
         )
     for k in range(TWINS + 1):  # twin0: base itself, run with its twins
-        out.append(Variant(f"twin{k}", "twin", **BASE, perturb=k))
+        out.append(Variant(f"twin{k}", "twin", **BASE, twin_seed=k))
     return out
 
 
@@ -251,8 +260,8 @@ def run_variant(config: Config, start: Start, v: Variant, cap_s: float, cpu_cap_
     out: dict = {"status": "ok"}
     variant = variant_config(config, v)
     scene = with_solver(start.scene, variant)  # a copy of the start, impulses rescaled by dt
-    if v.perturb:
-        rng = np.random.default_rng(v.perturb)
+    if v.twin_seed:
+        rng = np.random.default_rng(v.twin_seed)
         d = 2.0 * scene.model.body_radius
         scene.data.body_x += TWIN_EPS * d * rng.standard_normal(d.size)
         scene.data.body_y += TWIN_EPS * d * rng.standard_normal(d.size)
@@ -539,7 +548,7 @@ def summarize(df: pd.DataFrame) -> pd.DataFrame:
 
 def _setting(r: pd.Series) -> str:
     text = f"dt {r['dt']:g} s, tolerance {r['tolerance']:g}, max_iterations {r['max_iterations']}"
-    t = r.get("gap_recovery_time", 0.0)
+    t = r.get("gap_recovery_time", DEFAULT_GAP_RECOVERY_TIME)
     if t == t and t > 0:  # not NaN (rows of older CSVs) and on
         text += f", gap_recovery_time {t:g} s, gap_recovery_slop {r['gap_recovery_slop']:g} m"
     return text

@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from cdsim import read_run
-from cdsim.config import load_config, with_overrides
+from cdsim.config import DEFAULT_GAP_RECOVERY_SLOP, load_config, with_overrides
 from cdsim.protocol.driver import run_stages, with_solver
 from cdsim.protocol.scene import build_scene, restore_state
 
@@ -148,10 +148,11 @@ def compare(config: str, run_path: str, path: Path) -> None:
     late = grid >= top * (1.0 - RESIDUAL_FRACTION)
     res_err = abs(float(twin[late].mean() - mine[late].mean()))
     rbar = meta["mean_radius"]
+    slop = meta.get("gap_recovery_slop", DEFAULT_GAP_RECOVERY_SLOP)
     print(
         f"{meta['name']}: rerun (eps {meta['eps']:g} d, seed {meta['seed']}, dt "
         f"{meta['dt']:g}, tolerance {meta['tolerance']:g}, gap recovery "
-        f"{meta['gap_recovery_time']:g} s, slop {meta.get('gap_recovery_slop', 0.0):g} m) "
+        f"{meta['gap_recovery_time']:g} s, slop {slop:g} m) "
         f"against the run, {len(grid)} points "
         f"in eq [{grid.min():.3f}, {top:.3f}]: q/p(walls) RMS {rms:.4f}, residual-state "
         f"(eq >= {top * (1 - RESIDUAL_FRACTION):.3f}) error {res_err:.4f}, mean "
