@@ -1,4 +1,4 @@
-"""Parsing: a loaded config mapping -> a validated, frozen :class:`~cdsim.config.schema.Config`.
+"""Parsing: a loaded config mapping -> a validated, frozen :class:`~cdsim.config.Config`.
 
 Contract: :func:`parse_config` checks every key of every section (the schema table of
 :mod:`cdsim.config`) and the runnability (:mod:`cdsim.config.runnable`), raising the
@@ -18,6 +18,7 @@ import yaml
 
 from cdsim.engine.codes import GAP_RECOVERY_METHODS, METHOD_NAMES, NORM_NAMES, SHAPE_NAMES
 
+from . import schema
 from .checks import (
     ANY_NUMBER,
     BOOL,
@@ -50,86 +51,21 @@ from .checks import (
 )
 from .loader import load_yaml, plain
 from .runnable import check_runnable, densest_lattice_fraction
-from .schema import (
-    BIAXIAL_UNTIL_KEYS,
-    BODY_KEYS,
-    BOX_WALLS,
-    DEFAULT_ASPECT_RATIO,
-    DEFAULT_BIAXIAL_VELOCITY,
-    DEFAULT_BODY_ANGLE,
-    DEFAULT_BODY_OMEGA,
-    DEFAULT_BODY_VELOCITY,
-    DEFAULT_CHECK_EVERY,
-    DEFAULT_CHECKS,
-    DEFAULT_EDGE_EDGE_POINTS,
-    DEFAULT_GAP_RECOVERY,
-    DEFAULT_GAP_RECOVERY_SLOP,
-    DEFAULT_GAP_RECOVERY_TIME,
-    DEFAULT_GRAVITY,
-    DEFAULT_ISOTROPIC_MAX_DURATION,
-    DEFAULT_KINETIC_ENERGY,
-    DEFAULT_MAX_ITERATIONS,
-    DEFAULT_METHOD,
-    DEFAULT_NORM,
-    DEFAULT_OPEN_GAP_TERM,
-    DEFAULT_OUTPUT_EVERY,
-    DEFAULT_PACKING_FRACTION,
-    DEFAULT_PARALLEL_TOLERANCE,
-    DEFAULT_RELAXATION,
-    DEFAULT_RELAXATION_TIME,
-    DEFAULT_SEED,
-    DEFAULT_STRESS_CONTROL_FROM,
-    DEFAULT_STRESS_ERROR,
-    DEFAULT_THETA,
-    DEFAULT_THREADS,
-    DEFAULT_TOLERANCE,
-    DEFAULT_WARM_START,
-    DRIVE_KEYS,
-    FRACTION_SUM_TOLERANCE,
-    FRICTION_KEYS,
-    INITIAL_KEYS,
-    ISOTROPIC_UNTIL_KEYS,
-    OUTPUT_KEYS,
-    SAMPLE_KEYS,
-    SIZE_CLASS_KEYS,
-    SOLVER_KEYS,
-    STAGE_KEYS,
-    STAGE_KINDS,
-    TOP_KEYS,
-    WALL_KEYS,
-    WALL_OVERLAP_TOLERANCE,
-    BiaxialStage,
-    BiaxialUntil,
-    BodySpec,
-    Config,
-    ConfigError,
-    Drive,
-    FreeStage,
-    Friction,
-    InitialSpec,
-    IsotropicStage,
-    IsotropicUntil,
-    OutputSpec,
-    SampleSpec,
-    SizeClass,
-    SolverSpec,
-    StageSpec,
-    WallSpec,
-)
+from .schema import Config, ConfigError
 
 
 # --- sections ----------------------------------------------------------------------
-def _parse_friction(top: Section) -> Friction:
-    s = section_of(top, "friction", FRICTION_KEYS, required=True)
-    return Friction(
+def _parse_friction(top: Section) -> schema.Friction:
+    s = section_of(top, "friction", schema.FRICTION_KEYS, required=True)
+    return schema.Friction(
         grain_grain=s.get("grain_grain", NON_NEGATIVE),
         grain_wall=s.get("grain_wall", NON_NEGATIVE),
     )
 
 
-def _parse_drive(value: Any, path: str) -> Drive:
-    s = Section(value, path, DRIVE_KEYS)
-    given = [key for key in DRIVE_KEYS if s.given(key)]
+def _parse_drive(value: Any, path: str) -> schema.Drive:
+    s = Section(value, path, schema.DRIVE_KEYS)
+    given = [key for key in schema.DRIVE_KEYS if s.given(key)]
     if len(given) != 1:
         raise ConfigError(
             path,
@@ -137,16 +73,16 @@ def _parse_drive(value: Any, path: str) -> Drive:
             f"got {', '.join(given) if given else 'neither'}",
         )
     if given[0] == "velocity":
-        return Drive(velocity=s.get("velocity", VELOCITY))
-    return Drive(force=s.get("force", ANY_NUMBER))
+        return schema.Drive(velocity=s.get("velocity", VELOCITY))
+    return schema.Drive(force=s.get("force", ANY_NUMBER))
 
 
-def _parse_walls(value: Any) -> tuple[WallSpec, ...]:
-    walls: list[WallSpec] = []
+def _parse_walls(value: Any) -> tuple[schema.WallSpec, ...]:
+    walls: list[schema.WallSpec] = []
     names: dict[str, int] = {}
     for i, item in enumerate(items_of(value, "walls", "walls (mappings)", nonempty=False)):
         path = f"walls[{i}]"
-        s = Section(item, path, WALL_KEYS)
+        s = Section(item, path, schema.WALL_KEYS)
         name = s.get("name", STRING)
         if name in names:
             raise ConfigError(
@@ -176,7 +112,7 @@ def _parse_walls(value: Any) -> tuple[WallSpec, ...]:
                 "mass is only used with drive: {force: ...}; remove it, or give the wall "
                 "a force drive",
             )
-        walls.append(WallSpec(name, point, (nx / length, ny / length), drive, mass))
+        walls.append(schema.WallSpec(name, point, (nx / length, ny / length), drive, mass))
     return tuple(walls)
 
 
@@ -190,7 +126,7 @@ def _parse_sides(s: Section, shape: str) -> int:
     return 0
 
 
-def _wall_distance(body: BodySpec, wall: WallSpec) -> float:
+def _wall_distance(body: schema.BodySpec, wall: schema.WallSpec) -> float:
     """Signed distance of the body's farthest point past the wall line (< 0: overlap)."""
     (x, y), (px, py), (nx, ny) = body.position, wall.point, wall.normal
     radius = 0.5 * body.diameter
@@ -204,24 +140,24 @@ def _wall_distance(body: BodySpec, wall: WallSpec) -> float:
     )
 
 
-def _parse_bodies(value: Any, walls: tuple[WallSpec, ...]) -> tuple[BodySpec, ...]:
-    bodies: list[BodySpec] = []
+def _parse_bodies(value: Any, walls: tuple[schema.WallSpec, ...]) -> tuple[schema.BodySpec, ...]:
+    bodies: list[schema.BodySpec] = []
     for i, item in enumerate(items_of(value, "bodies", "bodies (mappings)")):
         path = f"bodies[{i}]"
-        s = Section(item, path, BODY_KEYS)
+        s = Section(item, path, schema.BODY_KEYS)
         shape = s.get("shape", choice_check(SHAPE_NAMES))
-        body = BodySpec(
+        body = schema.BodySpec(
             shape=shape,
             sides=_parse_sides(s, shape),
             diameter=s.get("diameter", POSITIVE),
             position=s.get("position", VECTOR),
-            angle=s.get("angle", ANY_NUMBER, DEFAULT_BODY_ANGLE),
-            velocity=s.get("velocity", VELOCITY, DEFAULT_BODY_VELOCITY),
-            omega=s.get("omega", ANY_NUMBER, DEFAULT_BODY_OMEGA),
+            angle=s.get("angle", ANY_NUMBER, schema.DEFAULT_BODY_ANGLE),
+            velocity=s.get("velocity", VELOCITY, schema.DEFAULT_BODY_VELOCITY),
+            omega=s.get("omega", ANY_NUMBER, schema.DEFAULT_BODY_OMEGA),
         )
         for w, wall in enumerate(walls):
             distance = _wall_distance(body, wall)
-            if distance < -WALL_OVERLAP_TOLERANCE * body.diameter:
+            if distance < -schema.WALL_OVERLAP_TOLERANCE * body.diameter:
                 raise ConfigError(
                     path,
                     f"{shape} overlaps wall {wall.name!r} (walls[{w}]) by {-distance:.3g} m; "
@@ -231,8 +167,8 @@ def _parse_bodies(value: Any, walls: tuple[WallSpec, ...]) -> tuple[BodySpec, ..
     return tuple(bodies)
 
 
-def _parse_sample(value: Any) -> SampleSpec:
-    s = Section(value, "sample", SAMPLE_KEYS)
+def _parse_sample(value: Any) -> schema.SampleSpec:
+    s = Section(value, "sample", schema.SAMPLE_KEYS)
     shape = s.get("shape", choice_check(SHAPE_NAMES))
     sides = _parse_sides(s, shape)
     count = s.get("count", SAMPLE_COUNT)
@@ -244,21 +180,21 @@ def _parse_sample(value: Any) -> SampleSpec:
     classes = []
     what = "size classes {diameter: d, fraction: f}"
     for k, item in enumerate(items_of(s.data["size_classes"], s.at("size_classes"), what)):
-        c = Section(item, f"sample.size_classes[{k}]", SIZE_CLASS_KEYS)
+        c = Section(item, f"sample.size_classes[{k}]", schema.SIZE_CLASS_KEYS)
         classes.append(
-            SizeClass(
+            schema.SizeClass(
                 diameter=c.get("diameter", POSITIVE),
                 fraction=c.get("fraction", number_check(0.0, 1.0, lo_open=True)),
             )
         )
     total = math.fsum(c.fraction for c in classes)
-    if abs(total - 1.0) > FRACTION_SUM_TOLERANCE:
+    if abs(total - 1.0) > schema.FRACTION_SUM_TOLERANCE:
         raise ConfigError(
             s.at("size_classes"),
-            f"fractions (by number) must sum to 1 within {FRACTION_SUM_TOLERANCE:g}, "
+            f"fractions (by number) must sum to 1 within {schema.FRACTION_SUM_TOLERANCE:g}, "
             f"got {total:.9g}",
         )
-    packing = s.get("packing_fraction", PACKING_FRACTION, DEFAULT_PACKING_FRACTION)
+    packing = s.get("packing_fraction", PACKING_FRACTION, schema.DEFAULT_PACKING_FRACTION)
     if packing is not None:
         densest = densest_lattice_fraction(shape, sides, classes)
         if packing > densest:
@@ -269,12 +205,12 @@ def _parse_sample(value: Any) -> SampleSpec:
                 f"size classes (square lattice of pitch 1.02 x the largest diameter); "
                 f"allowed (0, {densest:.4f}]",
             )
-    return SampleSpec(
+    return schema.SampleSpec(
         shape=shape,
         sides=sides,
         count=count,
         size_classes=tuple(classes),
-        aspect_ratio=s.get("aspect_ratio", POSITIVE, DEFAULT_ASPECT_RATIO),
+        aspect_ratio=s.get("aspect_ratio", POSITIVE, schema.DEFAULT_ASPECT_RATIO),
         packing_fraction=packing,
         wall_mass=s.get("wall_mass", WALL_MASS, None),
         angle=s.get("angle", SAMPLE_ANGLE, None),
@@ -294,9 +230,9 @@ def _convert_record(value: Any) -> int | str:
 _RECORD = Check("last, an integer record index or a stage name", _convert_record)
 
 
-def _parse_initial(value: Any) -> InitialSpec:
-    s = Section(value, "initial", INITIAL_KEYS)
-    return InitialSpec(
+def _parse_initial(value: Any) -> schema.InitialSpec:
+    s = Section(value, "initial", schema.INITIAL_KEYS)
+    return schema.InitialSpec(
         run=s.get("run", STRING),
         record=s.get("record", _RECORD, "last"),
         perturb=s.get("perturb", PERTURB, 0.0),
@@ -305,32 +241,42 @@ def _parse_initial(value: Any) -> InitialSpec:
     )
 
 
-def _parse_solver(top: Section) -> SolverSpec:
-    s = section_of(top, "solver", SOLVER_KEYS, required=True)
-    spec = SolverSpec(
+def _parse_solver(top: Section) -> schema.SolverSpec:
+    s = section_of(top, "solver", schema.SOLVER_KEYS, required=True)
+    spec = schema.SolverSpec(
         dt=s.get("dt", POSITIVE),
-        tolerance=s.get("tolerance", POSITIVE, DEFAULT_TOLERANCE),
-        max_iterations=s.get("max_iterations", COUNT, DEFAULT_MAX_ITERATIONS),
-        theta=s.get("theta", number_check(0.5, 1.0), DEFAULT_THETA),
-        norm=s.get("norm", choice_check(NORM_NAMES), DEFAULT_NORM),
+        tolerance=s.get("tolerance", POSITIVE, schema.DEFAULT_TOLERANCE),
+        max_iterations=s.get("max_iterations", COUNT, schema.DEFAULT_MAX_ITERATIONS),
+        theta=s.get("theta", number_check(0.5, 1.0), schema.DEFAULT_THETA),
+        norm=s.get("norm", choice_check(NORM_NAMES), schema.DEFAULT_NORM),
         alert=s.get("alert", POSITIVE, None),
         verlet_skin=s.get("verlet_skin", NON_NEGATIVE, None),
         parallel_tolerance=s.get(
-            "parallel_tolerance", number_check(0.0, 0.1, lo_open=True), DEFAULT_PARALLEL_TOLERANCE
+            "parallel_tolerance",
+            number_check(0.0, 0.1, lo_open=True),
+            schema.DEFAULT_PARALLEL_TOLERANCE,
         ),  # fmt: skip
         relaxation=s.get(
-            "relaxation", number_check(0.0, 2.0, lo_open=True, hi_open=True), DEFAULT_RELAXATION
+            "relaxation",
+            number_check(0.0, 2.0, lo_open=True, hi_open=True),
+            schema.DEFAULT_RELAXATION,
         ),  # fmt: skip
-        gap_recovery_time=s.get("gap_recovery_time", NON_NEGATIVE, DEFAULT_GAP_RECOVERY_TIME),
-        gap_recovery=s.get(
-            "gap_recovery", choice_check(GAP_RECOVERY_METHODS), DEFAULT_GAP_RECOVERY
+        gap_recovery_time=s.get(
+            "gap_recovery_time", NON_NEGATIVE, schema.DEFAULT_GAP_RECOVERY_TIME
         ),
-        gap_recovery_slop=s.get("gap_recovery_slop", NON_NEGATIVE, DEFAULT_GAP_RECOVERY_SLOP),
-        threads=s.get("threads", integer_check(1, 2), DEFAULT_THREADS),
-        method=s.get("method", choice_check(METHOD_NAMES), DEFAULT_METHOD),
-        warm_start=s.get("warm_start", BOOL, DEFAULT_WARM_START),
-        open_gap_term=s.get("open_gap_term", BOOL, DEFAULT_OPEN_GAP_TERM),
-        edge_edge_points=s.get("edge_edge_points", integer_check(1, 2), DEFAULT_EDGE_EDGE_POINTS),
+        gap_recovery=s.get(
+            "gap_recovery", choice_check(GAP_RECOVERY_METHODS), schema.DEFAULT_GAP_RECOVERY
+        ),
+        gap_recovery_slop=s.get(
+            "gap_recovery_slop", NON_NEGATIVE, schema.DEFAULT_GAP_RECOVERY_SLOP
+        ),
+        threads=s.get("threads", integer_check(1, 2), schema.DEFAULT_THREADS),
+        method=s.get("method", choice_check(METHOD_NAMES), schema.DEFAULT_METHOD),
+        warm_start=s.get("warm_start", BOOL, schema.DEFAULT_WARM_START),
+        open_gap_term=s.get("open_gap_term", BOOL, schema.DEFAULT_OPEN_GAP_TERM),
+        edge_edge_points=s.get(
+            "edge_edge_points", integer_check(1, 2), schema.DEFAULT_EDGE_EDGE_POINTS
+        ),
     )
     if spec.gap_recovery_slop > 0.0 and spec.gap_recovery != "position":
         raise ConfigError(
@@ -340,31 +286,33 @@ def _parse_solver(top: Section) -> SolverSpec:
     return spec
 
 
-def _parse_isotropic_until(s: Section) -> IsotropicUntil:
-    u = Section(s.data["until"] if s.given("until") else {}, s.at("until"), ISOTROPIC_UNTIL_KEYS)
-    return IsotropicUntil(
-        kinetic_energy=u.get("kinetic_energy", POSITIVE, DEFAULT_KINETIC_ENERGY),
-        stress_error=u.get("stress_error", POSITIVE, DEFAULT_STRESS_ERROR),
-        checks=u.get("checks", COUNT, DEFAULT_CHECKS),
-        check_every=u.get("check_every", COUNT, DEFAULT_CHECK_EVERY),
+def _parse_isotropic_until(s: Section) -> schema.IsotropicUntil:
+    u = Section(
+        s.data["until"] if s.given("until") else {}, s.at("until"), schema.ISOTROPIC_UNTIL_KEYS
+    )
+    return schema.IsotropicUntil(
+        kinetic_energy=u.get("kinetic_energy", POSITIVE, schema.DEFAULT_KINETIC_ENERGY),
+        stress_error=u.get("stress_error", POSITIVE, schema.DEFAULT_STRESS_ERROR),
+        checks=u.get("checks", COUNT, schema.DEFAULT_CHECKS),
+        check_every=u.get("check_every", COUNT, schema.DEFAULT_CHECK_EVERY),
     )
 
 
-def _parse_biaxial_until(s: Section) -> BiaxialUntil:
+def _parse_biaxial_until(s: Section) -> schema.BiaxialUntil:
     path = s.at("until")
     allowed = "exactly one of eq (shear strain > 0), e1 (axial strain > 0) or duration (s > 0)"
     if "until" not in s.data:
         raise ConfigError(path, f"missing required key; expected a mapping with {allowed}")
-    u = Section(s.data["until"], path, BIAXIAL_UNTIL_KEYS)
-    given = [key for key in BIAXIAL_UNTIL_KEYS if u.given(key)]
+    u = Section(s.data["until"], path, schema.BIAXIAL_UNTIL_KEYS)
+    given = [key for key in schema.BIAXIAL_UNTIL_KEYS if u.given(key)]
     if len(given) != 1:
         raise ConfigError(
             path, f"must have {allowed}, got {', '.join(given) if given else 'none of them'}"
         )
-    return BiaxialUntil(**{given[0]: u.get(given[0], POSITIVE)})
+    return schema.BiaxialUntil(**{given[0]: u.get(given[0], POSITIVE)})
 
 
-def _parse_stage(item: Any, path: str, generated: bool) -> StageSpec:
+def _parse_stage(item: Any, path: str, generated: bool) -> schema.StageSpec:
     if not isinstance(item, Mapping):
         raise ConfigError(
             path, f"must be a mapping with keys name, kind, ..., got {describe(item)}"
@@ -372,9 +320,9 @@ def _parse_stage(item: Any, path: str, generated: bool) -> StageSpec:
     if "kind" not in item:
         raise ConfigError(
             join_path(path, "kind"),
-            f"missing required key; expected one of {', '.join(STAGE_KINDS)}",
+            f"missing required key; expected one of {', '.join(schema.STAGE_KINDS)}",
         )
-    kind = choice_check(STAGE_KINDS)(item["kind"], join_path(path, "kind"))
+    kind = choice_check(schema.STAGE_KINDS)(item["kind"], join_path(path, "kind"))
     if kind != "free" and not generated:
         raise ConfigError(
             join_path(path, "kind"),
@@ -382,42 +330,42 @@ def _parse_stage(item: Any, path: str, generated: bool) -> StageSpec:
             "(initial:); with explicit bodies the "
             "allowed kind is: free",
         )
-    s = Section(item, path, STAGE_KEYS[kind], context=f" for kind: {kind}")
+    s = Section(item, path, schema.STAGE_KEYS[kind], context=f" for kind: {kind}")
     name = s.get("name", STRING)
     every = s.get("every", COUNT, None)
     if kind == "free":
-        return FreeStage(name, duration=s.get("duration", POSITIVE), every=every)
+        return schema.FreeStage(name, duration=s.get("duration", POSITIVE), every=every)
     if kind == "isotropic":
-        return IsotropicStage(
+        return schema.IsotropicStage(
             name,
             confining_stress=s.get("confining_stress", STRESS),
-            max_duration=s.get("max_duration", POSITIVE, DEFAULT_ISOTROPIC_MAX_DURATION),
+            max_duration=s.get("max_duration", POSITIVE, schema.DEFAULT_ISOTROPIC_MAX_DURATION),
             strain_rate=s.get("strain_rate", POSITIVE, None),
-            relaxation_time=s.get("relaxation_time", NON_NEGATIVE, DEFAULT_RELAXATION_TIME),
+            relaxation_time=s.get("relaxation_time", NON_NEGATIVE, schema.DEFAULT_RELAXATION_TIME),
             stress_control_from=s.get(
                 "stress_control_from",
                 number_check(0.0, 1.0, lo_open=True),
-                DEFAULT_STRESS_CONTROL_FROM,
+                schema.DEFAULT_STRESS_CONTROL_FROM,
             ),
             until=_parse_isotropic_until(s),
             every=every,
         )
-    return BiaxialStage(
+    return schema.BiaxialStage(
         name,
         confining_stress=s.get("confining_stress", STRESS),
-        velocity=s.get("velocity", SPEED, DEFAULT_BIAXIAL_VELOCITY),
+        velocity=s.get("velocity", SPEED, schema.DEFAULT_BIAXIAL_VELOCITY),
         max_duration=s.get("max_duration", POSITIVE, None),
         until=_parse_biaxial_until(s),
         every=every,
     )
 
 
-def _parse_stages(top: Section, generated: bool) -> tuple[StageSpec, ...]:
+def _parse_stages(top: Section, generated: bool) -> tuple[schema.StageSpec, ...]:
     if "stages" not in top.data:
         raise ConfigError(
             "stages", "missing required key; expected a non-empty list of stages {name, kind, ...}"
         )
-    stages: list[StageSpec] = []
+    stages: list[schema.StageSpec] = []
     names: dict[str, int] = {}
     for i, item in enumerate(items_of(top.data["stages"], "stages", "stages {name, kind, ...}")):
         stage = _parse_stage(item, f"stages[{i}]", generated)
@@ -432,10 +380,10 @@ def _parse_stages(top: Section, generated: bool) -> tuple[StageSpec, ...]:
     return tuple(stages)
 
 
-def _parse_output(top: Section) -> OutputSpec:
-    s = section_of(top, "output", OUTPUT_KEYS, required=False)
-    return OutputSpec(
-        every=s.get("every", COUNT, DEFAULT_OUTPUT_EVERY),
+def _parse_output(top: Section) -> schema.OutputSpec:
+    s = section_of(top, "output", schema.OUTPUT_KEYS, required=False)
+    return schema.OutputSpec(
+        every=s.get("every", COUNT, schema.DEFAULT_OUTPUT_EVERY),
         contacts=s.get("contacts", BOOL, True),
         bodies=s.get("bodies", BOOL, True),
         walls=s.get("walls", BOOL, True),
@@ -454,12 +402,12 @@ def parse_config(data: Any, text: str = "", *, source: str = "") -> Config:
         raise ConfigError(
             "",
             f"a config must be a YAML mapping (key: value lines with keys such as "
-            f"{', '.join(TOP_KEYS)}), got {describe(data)}",
+            f"{', '.join(schema.TOP_KEYS)}), got {describe(data)}",
         )
-    top = Section(data, "", TOP_KEYS)
+    top = Section(data, "", schema.TOP_KEYS)
     name = top.get("name", STRING)
-    seed = top.get("seed", integer_check(0), DEFAULT_SEED)
-    gravity = top.get("gravity", VECTOR, DEFAULT_GRAVITY)
+    seed = top.get("seed", integer_check(0), schema.DEFAULT_SEED)
+    gravity = top.get("gravity", VECTOR, schema.DEFAULT_GRAVITY)
     density = top.get("density", DENSITY)
     friction = _parse_friction(top)
 
@@ -479,9 +427,9 @@ def parse_config(data: Any, text: str = "", *, source: str = "") -> Config:
         raise ConfigError(
             "walls", "not allowed with initial: the walls are those of the run started from"
         )
-    walls: tuple[WallSpec, ...] = ()
-    bodies: tuple[BodySpec, ...] | None = None
-    sample: SampleSpec | None = None
+    walls: tuple[schema.WallSpec, ...] = ()
+    bodies: tuple[schema.BodySpec, ...] | None = None
+    sample: schema.SampleSpec | None = None
     if has_initial:
         pass
     elif has_sample:
@@ -489,7 +437,7 @@ def parse_config(data: Any, text: str = "", *, source: str = "") -> Config:
             raise ConfigError(
                 "walls",
                 "not allowed with sample: a generated sample makes its own four walls "
-                f"({', '.join(BOX_WALLS)}); walls are only allowed with bodies",
+                f"({', '.join(schema.BOX_WALLS)}); walls are only allowed with bodies",
             )
         sample = _parse_sample(data["sample"])
     else:

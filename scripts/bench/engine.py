@@ -8,6 +8,10 @@ of that config (cdsim.config.with_overrides), checked by the schema.
 Isotropic compaction from the loose lattice for `--compaction` seconds of simulated
 time, then biaxial compression (top wall at 1 cm/s) for `--biaxial` steps. A contact
 update is one local solve of one contact point.
+The script steps the engine itself, not through the stage driver
+(cdsim.protocol.driver): the anchor's walls are stress-controlled from the loose lattice
+on, as in the LMGC90 runs it is compared with, which no config stage does (an isotropic
+stage closes the box at a strain rate first).
 
     python -m scripts.bench.engine                       # 1000 disks
     python -m scripts.bench.engine --shape polygon       # 1000 pentagons
