@@ -1,9 +1,11 @@
 """The tests' scenes, each written once: small scenes built with the engine's Python API,
 and config scenes (YAML text) from configs/examples/ or this module, with dotted-key
-overrides (a sweep's ``set:``, :func:`cdsim.config.apply_overrides`)."""
+overrides (a sweep's ``set:``, :func:`cdsim.config.apply_overrides`) and deletions."""
 
 from __future__ import annotations
 
+import copy
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -11,7 +13,7 @@ import numpy as np
 import yaml
 from specs import specs
 
-from cdsim.config import apply_overrides
+from cdsim.config import apply_overrides, key_parts, load_yaml
 from cdsim.engine.model import WALL_FORCE, make_data, make_model
 from scripts.stress.scenes import square_lattice
 
@@ -46,14 +48,49 @@ output: {every: 5}
 """
 
 
+# The size classes of the study's samples (configs/small/*.yaml): diameters d, 1.5 d, 2 d.
+STUDY_SIZES = [
+    {"diameter": 0.025, "fraction": 0.5},
+    {"diameter": 0.0375, "fraction": 0.34},
+    {"diameter": 0.05, "fraction": 0.16},
+]
+
+DELETE = object()  # an override's value that deletes the key (a config without it)
+
+
 def scene(base: str, overrides: dict[str, Any] | None = None) -> str:
     """YAML text of a config scene (``base``: YAML text, or the name of a file of
-    configs/examples/) with dotted-key overrides (``{"output.every": 2}``)."""
+    configs/examples/) with dotted-key overrides (``{"output.every": 2}``; the value
+    DELETE deletes the key)."""
     if "\n" not in base:
         base = (EXAMPLES / f"{base}.yaml").read_text()
     if not overrides:
         return base
-    return yaml.safe_dump(apply_overrides(yaml.safe_load(base), overrides), sort_keys=False)
+    return yaml.safe_dump(edited(load_yaml(base), overrides), sort_keys=False)
+
+
+def edited(data: Mapping, overrides: dict[str, Any]) -> dict:
+    """A copy of the config mapping ``data`` with each dotted key of ``overrides`` set in
+    turn (as :func:`cdsim.config.apply_overrides` sets it), or deleted where its value is
+    DELETE (in a list a segment is an index, or for ``stages`` a stage's name)."""
+    out = copy.deepcopy(dict(data))
+    for key, value in overrides.items():
+        if value is not DELETE:
+            out = apply_overrides(out, {key: value})
+            continue
+        *path, last = key_parts(key)
+        node: Any = out
+        for part in path:
+            node = node[_item(node, part)]
+        del node[_item(node, last)]
+    return out
+
+
+def _item(node: Any, part: str | int) -> str | int:
+    """The key or index of ``part`` in ``node`` (a stage's name: its index in the list)."""
+    if isinstance(node, list) and isinstance(part, str):
+        return next(i for i, item in enumerate(node) if item.get("name") == part)
+    return part
 
 
 def disk_column(n=10, d=0.025, mu=0.4, dt=1e-3, tol=1e-6, relaxation=1.0):

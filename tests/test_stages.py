@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scenes import BOX, DELETE, STUDY_SIZES
+from scenes import scene as yaml_scene
 
 from cdsim.config import IsotropicStage, IsotropicUntil, parse_text
 from cdsim.engine.simulate import step
@@ -27,24 +29,12 @@ from cdsim.run import build_scene
 
 SIGMA0 = 1.0e4
 
-CONFIG = """
-name: steady-wall
-seed: 5
-density: 2600.0
-friction: {grain_grain: 0.4, grain_wall: 0.0}
-sample:
-  shape: disk
-  count: 120
-  size_classes:
-    - {diameter: 0.025, fraction: 0.5}
-    - {diameter: 0.0375, fraction: 0.34}
-    - {diameter: 0.05, fraction: 0.16}
-solver: {dt: 1.0e-3, tolerance: 1.666e-4, max_iterations: 5000}
-stages:
-  - {name: compaction, kind: isotropic, confining_stress: 1.0e4, max_duration: 6.0,
-     until: {checks: 5, check_every: 20}}
-output: {every: 1000000}
-"""
+CONFIG = yaml_scene(BOX, {
+    "name": "steady-wall", "sample.count": 120, "sample.size_classes": STUDY_SIZES,
+    "solver": {"dt": 1.0e-3, "tolerance": 1.666e-4, "max_iterations": 5000},
+    "stages.shear": DELETE, "stages.compaction.max_duration": 6.0,
+    "stages.compaction.until": {"checks": 5, "check_every": 20}, "output.every": 1000000,
+})  # fmt: skip
 
 
 @pytest.fixture(scope="module", params=[(1.0, 0.0), (0.1, 0.0), (1.0, 0.01)])
@@ -63,8 +53,7 @@ def compacted(request):
     +1.1 % of <d> over the 400 steps against under 0.1 % without; the walls reach 1.2e-4
     <d> a step); the recovery's own law is tested in test_simulate.py."""
     mass_factor, relaxation_time = request.param
-    moreau = CONFIG.replace("max_iterations: 5000}", "max_iterations: 5000, gap_recovery_time: 0}")
-    assert moreau != CONFIG
+    moreau = yaml_scene(CONFIG, {"solver.gap_recovery_time": 0})
     cfg = parse_text(moreau, source="steady.yaml")
     scene = build_scene(cfg)
     scene.wall_mass = scene.wall_mass * mass_factor
@@ -107,7 +96,7 @@ def test_stress_controlled_walls_stay_steady(compacted):
 
 def _loose_box(seed: int = 5):
     """The CONFIG scene as generated, its walls in the isotropic phase-0 drive."""
-    cfg = parse_text(CONFIG.replace("seed: 5", f"seed: {seed}"), source="loose.yaml")
+    cfg = parse_text(yaml_scene(CONFIG, {"seed": seed}), source="loose.yaml")
     scene = build_scene(cfg)
     st = StageState()
     model0 = stage_model(scene.model, "isotropic", scene.wall_mass, 0)
@@ -306,9 +295,7 @@ def test_jammed_share_counts_partners_not_rows():
     assert jammed_share(scene.model, d) == pytest.approx(2 / scene.model.n_bodies)
 
 
-PENTAGONS = CONFIG.replace("shape: disk", "shape: polygon\n  sides: 5").replace(
-    "count: 120", "count: 60"
-)
+PENTAGONS = yaml_scene(CONFIG, {"sample.shape": "polygon", "sample.sides": 5, "sample.count": 60})
 
 
 def test_jammed_share_counts_an_edge_to_edge_pair_once():
@@ -318,7 +305,6 @@ def test_jammed_share_counts_an_edge_to_edge_pair_once():
     pair at both points; one pair in three has its first point's impulse zeroed and one
     in three its second, so that pairs loaded at one point and at both are counted; each
     is one contact."""
-    assert PENTAGONS != CONFIG
     scene = build_scene(parse_text(PENTAGONS, source="p.yaml"))
     st = StageState()
     start_stage(stage_model(scene.model, "isotropic", scene.wall_mass, 0), scene.data,
@@ -353,25 +339,11 @@ def test_jammed_share_counts_an_edge_to_edge_pair_once():
     assert jammed_share(scene.model, d) == pytest.approx(expected, abs=1e-15)
 
 
-FAST_SHEAR = """
-name: fast-shear
-seed: 2
-density: 2600.0
-friction: {grain_grain: 0.4, grain_wall: 0.0}
-sample:
-  shape: disk
-  count: 40
-  size_classes:
-    - {diameter: 0.025, fraction: 0.6}
-    - {diameter: 0.03, fraction: 0.4}
-solver: {dt: 1.0e-3}
-stages:
-  - {name: compaction, kind: isotropic, confining_stress: 1.0e4, max_duration: 2.0,
-     until: {checks: 3, check_every: 20}}
-  - {name: shear, kind: biaxial, confining_stress: 1.0e4, velocity: %s,
-     until: {e1: 0.004}}
-output: {every: 10}
-"""
+FAST_SHEAR = yaml_scene(BOX, {
+    "name": "fast-shear", "seed": 2, "solver": {"dt": 1.0e-3},
+    "stages.compaction.until": {"checks": 3, "check_every": 20},
+    "stages.shear.until": {"e1": 0.004}, "output.every": 10,
+})  # fmt: skip
 
 
 @pytest.mark.parametrize("velocity, warns", [(0.01, False), (1.0, True)])
@@ -379,7 +351,8 @@ def test_inertia_number_is_recorded_and_a_fast_shear_warns(tmp_path, capsys, vel
     from cdsim import read_run
     from cdsim.run import run_config
 
-    cfg = parse_text(FAST_SHEAR % velocity, source="fast.yaml")
+    text = yaml_scene(FAST_SHEAR, {"stages.shear.velocity": velocity})
+    cfg = parse_text(text, source="fast.yaml")
     run_config(cfg, tmp_path / "f.h5")
     err = capsys.readouterr().err
     with read_run(tmp_path / "f.h5") as run:
