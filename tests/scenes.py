@@ -76,7 +76,7 @@ def edited(data: Mapping, overrides: dict[str, Any]) -> dict:
     out = copy.deepcopy(dict(data))
     for key, value in overrides.items():
         if value is not DELETE:
-            out = apply_overrides(out, {key: value})
+            out = apply_overrides(out, {key: copy.deepcopy(value)})
             continue
         *path, last = key_parts(key)
         node: Any = out

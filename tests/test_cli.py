@@ -10,7 +10,6 @@ refused with status 2 and no output.
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import os
 import re
@@ -18,12 +17,11 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
-from typing import Any
 
 import h5py
 import pytest
-import yaml
 from click.testing import CliRunner
+from scenes import BOX, DELETE, scene
 
 from cdsim import read_run
 from cdsim.cli import main
@@ -51,40 +49,6 @@ stages:
 output: {every: 5}
 """
 
-SAMPLE = """\
-name: tiny-sample
-seed: 2
-density: 2600.0
-friction: {grain_grain: 0.4, grain_wall: 0.0}
-sample:
-  shape: disk
-  count: 40
-  size_classes:
-    - {diameter: 0.025, fraction: 0.6}
-    - {diameter: 0.03, fraction: 0.4}
-solver: {dt: 1.0e-3}
-stages:
-  - {name: compaction, kind: isotropic, confining_stress: 1.0e4}
-  - {name: shear, kind: biaxial, confining_stress: 1.0e4, until: {eq: 0.005}}
-"""
-
-BASES = {"bodies": BODIES, "sample": SAMPLE}
-DELETE = object()
-
-
-def _mutated(base: str, key_path: str, value: Any) -> str:
-    """YAML text of BASES[base] with key_path (a.b[1].c) set to value, or deleted."""
-    data = copy.deepcopy(yaml.safe_load(BASES[base]))
-    parts = [int(p) if p.isdigit() else p for p in re.findall(r"[^.\[\]]+", key_path)]
-    node = data
-    for p in parts[:-1]:
-        node = node[p]
-    if value is DELETE:
-        del node[parts[-1]]
-    else:
-        node[parts[-1]] = value
-    return yaml.safe_dump(data, sort_keys=False)
-
 
 def _digest(path: Path) -> tuple[str, int]:
     return hashlib.sha256(path.read_bytes()).hexdigest(), path.stat().st_mtime_ns
@@ -96,43 +60,44 @@ def _cdsim(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     )
 
 
-# (id, config file content (text or bytes, None: no file), key path, fragments of the message)
+# (id, config file content (text or bytes, None: no file), key path, fragments of the message):
+# BODIES or the generated sample BOX with one key set or deleted, and files that are no config
 BAD_CONFIGS = [
-    ("unknown-key", _mutated("bodies", "colour", "red"), "colour",
+    ("unknown-key", scene(BODIES, {"colour": "red"}), "colour",
      ["unknown key", "allowed"]),
-    ("unknown-nested-key", _mutated("bodies", "solver.dtt", 1e-3), "solver.dtt",
+    ("unknown-nested-key", scene(BODIES, {"solver.dtt": 1e-3}), "solver.dtt",
      ["unknown key", "dt"]),
-    ("missing-required", _mutated("bodies", "density", DELETE), "density",
+    ("missing-required", scene(BODIES, {"density": DELETE}), "density",
      ["missing required key", "> 0"]),
-    ("missing-nested", _mutated("sample", "friction.grain_wall", DELETE),
+    ("missing-nested", scene(BOX, {"friction.grain_wall": DELETE}),
      "friction.grain_wall", ["missing required key"]),
-    ("wrong-type", _mutated("bodies", "density", "heavy"), "density",
+    ("wrong-type", scene(BODIES, {"density": "heavy"}), "density",
      ["must be a number > 0", "'heavy'"]),
-    ("wrong-type-int", _mutated("sample", "output", {"every": 2.5}), "output.every",
+    ("wrong-type-int", scene(BOX, {"output": {"every": 2.5}}), "output.every",
      ["must be an integer >= 1"]),
-    ("negative-size", _mutated("bodies", "bodies[1].diameter", -0.025), "bodies[1].diameter",
+    ("negative-size", scene(BODIES, {"bodies[1].diameter": -0.025}), "bodies[1].diameter",
      ["must be a number > 0", "-0.025"]),
-    ("zero-count", _mutated("sample", "sample.count", 0), "sample.count",
+    ("zero-count", scene(BOX, {"sample.count": 0}), "sample.count",
      ["must be an integer >= 1", "got 0"]),
-    ("negative-density", _mutated("sample", "density", -2600.0), "density",
+    ("negative-density", scene(BOX, {"density": -2600.0}), "density",
      ["must be a number > 0", "-2600"]),
-    ("zero-dt", _mutated("bodies", "solver.dt", 0), "solver.dt",
+    ("zero-dt", scene(BODIES, {"solver.dt": 0}), "solver.dt",
      ["must be a number > 0", "got 0"]),
-    ("negative-tolerance", _mutated("sample", "solver", {"dt": 1e-3, "tolerance": -1e-4}),
+    ("negative-tolerance", scene(BOX, {"solver": {"dt": 1e-3, "tolerance": -1e-4}}),
      "solver.tolerance", ["must be a number > 0"]),
-    ("negative-friction", _mutated("bodies", "friction.grain_grain", -0.1),
+    ("negative-friction", scene(BODIES, {"friction.grain_grain": -0.1}),
      "friction.grain_grain", ["must be a number >= 0", "-0.1"]),
-    ("negative-stress", _mutated("sample", "stages[1].confining_stress", -1.0e4),
+    ("negative-stress", scene(BOX, {"stages[1].confining_stress": -1.0e4}),
      "stages[1].confining_stress", ["must be a number > 0"]),
-    ("fractions-sum", _mutated("sample", "sample.size_classes[1].fraction", 0.3),
+    ("fractions-sum", scene(BOX, {"sample.size_classes[1].fraction": 0.3}),
      "sample.size_classes", ["must sum to 1", "0.9"]),
-    ("polygon-2-sides", _mutated("bodies", "bodies[1].sides", 2), "bodies[1].sides",
+    ("polygon-2-sides", scene(BODIES, {"bodies[1].sides": 2}), "bodies[1].sides",
      ["integer in [3, 32]", "got 2"]),
-    ("zero-wall-normal", _mutated("bodies", "walls[0].normal", [0, 0]), "walls[0].normal",
+    ("zero-wall-normal", scene(BODIES, {"walls[0].normal": [0, 0]}), "walls[0].normal",
      ["non-zero vector"]),
-    ("body-overlaps-wall", _mutated("bodies", "bodies[0].position", [0.0, 0.01]), "bodies[0]",
+    ("body-overlaps-wall", scene(BODIES, {"bodies[0].position": [0.0, 0.01]}), "bodies[0]",
      ["overlaps wall 'floor'", "side the wall's normal points to"]),
-    ("sample-cannot-fit", _mutated("sample", "sample.packing_fraction", 0.69),
+    ("sample-cannot-fit", scene(BOX, {"sample.packing_fraction": 0.69}),
      "sample.packing_fraction", ["sample cannot fit its box", "allowed (0, "]),
     ("malformed-yaml", BODIES.replace("density: 2600.0", "density: 2600.0: kg/m3"), "line ",
      ["invalid YAML"]),

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import hashlib
 import json
@@ -12,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from scenes import BOX, DELETE, STUDY_SIZES, edited, scene
 
 from cdsim.config import (
     DEFAULT_CHECK_EVERY,
@@ -56,43 +56,23 @@ stages:
 output: {every: 10}               # record every 10th step, and always the last step of each stage
 """  # noqa: E501
 
-SAMPLE_EXAMPLE = """\
-name: small-pentagons
-seed: 3
-density: 2600.0
-friction: {grain_grain: 0.4, grain_wall: 0.0}
-sample:
-  shape: polygon
-  sides: 5
-  count: 400
-  size_classes:
-    - {diameter: 0.025, fraction: 0.5}
-    - {diameter: 0.0375, fraction: 0.34}
-    - {diameter: 0.05, fraction: 0.16}
-solver: {dt: 1.0e-3}
-stages:
-  - {name: compact, kind: isotropic, confining_stress: 1.0e4}
-  - {name: shear, kind: biaxial, confining_stress: 1.0e4, until: {eq: 0.4}}
-"""
+# A generated sample of pentagons with only the keys a sample scene needs, the rest at
+# their defaults: tests/scenes.py's BOX with the study's size classes, minimal stages.
+SAMPLE_EXAMPLE = scene(BOX, {
+    "name": "small-pentagons", "seed": 3, "sample.shape": "polygon", "sample.sides": 5,
+    "sample.count": 400, "sample.size_classes": STUDY_SIZES, "solver": {"dt": 1.0e-3},
+    "stages": [{"name": "compact", "kind": "isotropic", "confining_stress": 1.0e4},
+               {"name": "shear", "kind": "biaxial", "confining_stress": 1.0e4,
+                "until": {"eq": 0.4}}],
+    "output": DELETE,
+})  # fmt: skip
 
 BASES = {"bodies": load_yaml(CONTRACT_EXAMPLE), "sample": load_yaml(SAMPLE_EXAMPLE)}
-DELETE = object()
 
 
 def _mutated(base: str, key_path: str, value: Any) -> dict:
-    """A deep copy of BASES[base] with ``key_path`` (a.b[1].c) set to value, or deleted."""
-    data = copy.deepcopy(BASES[base])
-    parts: list[Any] = []
-    for name, index in re.findall(r"([^.\[\]]+)|\[(\d+)\]", key_path):
-        parts.append(int(index) if index else name)
-    node = data
-    for part in parts[:-1]:
-        node = node[part]
-    if value is DELETE:
-        del node[parts[-1]]
-    else:
-        node[parts[-1]] = value
-    return data
+    """A copy of BASES[base] with ``key_path`` (a.b[1].c) set to value, or deleted (DELETE)."""
+    return edited(BASES[base], {key_path: value})
 
 
 def _error(data: Any) -> ConfigError:
