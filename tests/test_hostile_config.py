@@ -17,8 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
-import yaml
-from scenes import scene
+from scenes import BOX, scene
 
 from cdsim.config import (
     INT64_MAX,
@@ -34,33 +33,6 @@ CDSIM = Path(sys.executable).with_name("cdsim")
 TIMEOUT = 30  # s: each of these is refused in well under a second
 
 BODIES = scene("column", {"stages.settle.duration": 0.02})
-
-SAMPLE = """\
-name: box
-density: 2600.0
-friction: {grain_grain: 0.4, grain_wall: 0.0}
-sample:
-  shape: disk
-  count: 40
-  size_classes: [{diameter: 0.025, fraction: 1.0}]
-solver: {dt: 1.0e-3}
-stages:
-  - {name: compaction, kind: isotropic, confining_stress: 1.0e4, max_duration: 1.0}
-  - {name: shear, kind: biaxial, confining_stress: 1.0e4, until: {eq: 0.005}}
-"""
-
-
-def _with(base: str, **changes) -> str:
-    """base with top-level or dotted keys (solver.dt, stages.0.duration) set."""
-    data = yaml.safe_load(base)
-    for key, value in changes.items():
-        node = data
-        parts = key.split("__")
-        for p in parts[:-1]:
-            node = node[int(p)] if p.isdigit() else node[p]
-        last = parts[-1]
-        node[int(last) if last.isdigit() else last] = value
-    return yaml.safe_dump(data, sort_keys=False, allow_unicode=True)
 
 
 def _check(tmp_path: Path, text: str | bytes) -> tuple[int, str, float]:
@@ -109,8 +81,8 @@ def test_billion_laughs_is_refused_in_a_moment(tmp_path):
 
 def test_aliases_within_the_bound_still_work():
     """A modest reuse of an anchor (a stage's until shared by two stages) is fine."""
-    text = SAMPLE.replace("until: {eq: 0.005}", "until: &u {eq: 0.005}") + (
-        "  - {name: more, kind: biaxial, confining_stress: 1.0e4, until: *u}\n"
+    text = BOX.replace("until: {eq: 0.005}", "until: &u {eq: 0.005}").replace(
+        "output:", "  - {name: more, kind: biaxial, confining_stress: 1.0e4, until: *u}\noutput:"
     )
     assert [s.until.eq for s in parse_text(text).stages[1:]] == [0.005, 0.005]
 
@@ -147,20 +119,19 @@ def test_error_previews_are_bounded():
 
 @pytest.mark.parametrize(
     "key, value",
-    [("solver__max_iterations", 2**64), ("seed", 2**63), ("output", {"every": 10**30})],
+    [("solver.max_iterations", 2**64), ("seed", 2**63), ("output", {"every": 10**30})],
 )
 def test_integers_beyond_64_bits_are_refused(key, value):
-    text = _with(BODIES, **{key: value})
-    path = {"solver__max_iterations": "solver.max_iterations", "output": "output.every"}
-    message = _refused(text, path.get(key, key))
+    text = scene(BODIES, {key: value})
+    message = _refused(text, "output.every" if key == "output" else key)
     assert str(INT64_MAX) in message and "64-bit" in message
 
 
 def test_sample_counts_beyond_the_bound_are_refused():
     for count in (2_000_000_000, 2**70):
-        message = _refused(_with(SAMPLE, sample__count=count), "sample.count")
+        message = _refused(scene(BOX, {"sample.count": count}), "sample.count")
         assert f"at most {MAX_SAMPLE_COUNT}" in message or "64-bit" in message
-    assert parse_text(_with(SAMPLE, sample__count=MAX_SAMPLE_COUNT)).sample.count == (
+    assert parse_text(scene(BOX, {"sample.count": MAX_SAMPLE_COUNT})).sample.count == (
         MAX_SAMPLE_COUNT
     )
 
@@ -189,7 +160,7 @@ def test_nul_and_lone_surrogates_in_names_are_refused_before_anything_is_made(tm
 
 
 def test_a_time_step_of_1e_300_is_refused_with_its_step_count(tmp_path):
-    rc, err, _ = _check(tmp_path, _with(BODIES, solver={"dt": 1e-300}))
+    rc, err, _ = _check(tmp_path, scene(BODIES, {"solver": {"dt": 1e-300}}))
     line = _one_error_line(err)
     assert rc == 2 and " solver.dt: " in line
     assert "stage 'settle'" in line and "2e+298 steps" in line and f"{MAX_STAGE_STEPS:.0e}" in line
@@ -197,47 +168,45 @@ def test_a_time_step_of_1e_300_is_refused_with_its_step_count(tmp_path):
 
 def test_a_biaxial_strain_target_is_bounded_through_the_box_height():
     """No duration: the steps are estimated from the strain, the loose box and the velocity."""
-    text = _with(SAMPLE, solver={"dt": 1e-12}, stages__0__max_duration=1e-3)
+    text = scene(BOX, {"solver": {"dt": 1e-12}, "stages[0].max_duration": 1e-3})
     message = _refused(text, "solver.dt")
     assert "stage 'shear'" in message and "strain 0.005" in message
     # the same with a time step that makes fewer steps passes
-    assert parse_text(_with(SAMPLE, solver={"dt": 1e-4})).solver.dt == 1e-4
+    assert parse_text(scene(BOX, {"solver": {"dt": 1e-4}})).solver.dt == 1e-4
 
 
 @pytest.mark.parametrize(
-    "base, key, path",
-    [
-        (BODIES, "stages__0__duration", "stages[0].duration"),
-        (SAMPLE, "stages__0__max_duration", "stages[0].max_duration"),
-    ],
+    "base, path", [(BODIES, "stages[0].duration"), (BOX, "stages[0].max_duration")]
 )
-def test_a_stage_shorter_than_one_step_is_refused(base, key, path):
-    message = _refused(_with(base, **{key: 5e-4}), path)
+def test_a_stage_shorter_than_one_step_is_refused(base, path):
+    message = _refused(scene(base, {path: 5e-4}), path)
     assert "shorter than one time step" in message and "solver.dt = 0.001" in message
 
 
 def test_a_gap_recovery_time_shorter_than_the_step_is_refused():
-    text = _with(SAMPLE, solver={"dt": 1e-3, "gap_recovery_time": 1e-4})
+    text = scene(BOX, {"solver": {"dt": 1e-3, "gap_recovery_time": 1e-4}})
     message = _refused(text, "solver.gap_recovery_time")
     assert "must be 0 (off) or >= solver.dt = 0.001 s" in message
     for ok in (0.0, 1e-3, 0.05):
-        parse_text(_with(SAMPLE, solver={"dt": 1e-3, "gap_recovery_time": ok}))
+        parse_text(scene(BOX, {"solver": {"dt": 1e-3, "gap_recovery_time": ok}}))
 
 
 @pytest.mark.parametrize(
     "changes, path",
     [
-        ({"bodies__0__diameter": 1e200, "bodies__0__position": [0.0, 1e200]}, "bodies[0].diameter"),
-        ({"density": 1e6, "bodies__0__diameter": 1e160, "bodies__0__position": [0, 1e160]},
+        ({"bodies[0].diameter": 1e200, "bodies[0].position": [0.0, 1e200]}, "bodies[0].diameter"),
+        ({"density": 1e6, "bodies[0].diameter": 1e160, "bodies[0].position": [0, 1e160]},
          "bodies[0].diameter"),
-        ({"bodies__0__diameter": 1e-170, "bodies__0__position": [0.0, 1.0]}, "bodies[0].diameter"),
+        ({"bodies[0].diameter": 1e-170, "bodies[0].position": [0.0, 1.0]}, "bodies[0].diameter"),
     ],
 )  # fmt: skip
 def test_grains_whose_mass_overflows_or_underflows_are_refused(changes, path):
-    message = _refused(_with(BODIES, **changes), path)
+    message = _refused(scene(BODIES, changes), path)
     assert "finite and > 0" in message and "SI units" in message
 
 
 def test_sample_grains_whose_mass_overflows_are_refused():
-    text = _with(SAMPLE, density=1e6, sample__size_classes=[{"diameter": 1e160, "fraction": 1.0}])
+    text = scene(
+        BOX, {"density": 1e6, "sample.size_classes": [{"diameter": 1e160, "fraction": 1.0}]}
+    )
     assert "finite and > 0" in _refused(text, "sample.size_classes[0].diameter")

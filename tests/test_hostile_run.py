@@ -17,8 +17,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scenes
 import yaml
-from scenes import scene
+from scenes import DELETE, scene
 
 from cdsim import read_run
 
@@ -27,21 +28,13 @@ TIMEOUT = 90
 
 COLUMN = scene("column", {"stages.settle.duration": 0.02, "output.every": 2})
 
-BOX = """\
-name: box
-seed: 3
-density: 2600.0
-friction: {grain_grain: 0.4, grain_wall: 0.0}
-sample:
-  shape: disk
-  count: 30
-  size_classes: [{diameter: 0.025, fraction: 1.0}]
-solver: {dt: 1.0e-3}
-stages:
-  - {name: compaction, kind: isotropic, confining_stress: 1.0e4, max_duration: 0.05}
-  - {name: shear, kind: biaxial, confining_stress: 1.0e4, until: {eq: 0.01}}
-output: {every: 5}
-"""
+# 30 equal disks in a box, a compaction of 50 steps then a shear
+BOX = scene(scenes.BOX, {
+    "name": "box", "seed": 3, "sample.count": 30,
+    "sample.size_classes": [{"diameter": 0.025, "fraction": 1.0}], "solver": {"dt": 1.0e-3},
+    "stages.compaction.max_duration": 0.05, "stages.compaction.until": DELETE,
+    "stages.shear.until": {"eq": 0.01},
+})  # fmt: skip
 
 
 def _config(tmp_path: Path, base: str, edit) -> Path:  # noqa: ANN001
