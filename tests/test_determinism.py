@@ -15,34 +15,19 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+from scenes import BOX, DELETE, STUDY_SIZES, scene
 
-POLYGONS = """\
-name: determinism-pentagons
-seed: 1
-density: 2600.0
-friction: {grain_grain: 0.4, grain_wall: 0.0}
-sample:
-  shape: polygon
-  sides: 5
-  count: 100
-  size_classes:
-    - {diameter: 0.025, fraction: 0.50}
-    - {diameter: 0.0375, fraction: 0.34}
-    - {diameter: 0.05, fraction: 0.16}
-solver: {dt: 1.0e-3, tolerance: 1.666e-4, max_iterations: 2000, gap_recovery_time: 0.05,
-         gap_recovery_slop: 1.0e-4}
-stages:
-  - name: compaction
-    kind: isotropic
-    confining_stress: 1.0e4
-    max_duration: 0.3
-    strain_rate: 0.676
-    stress_control_from: 0.1
-output: {every: 10}
-"""
-DISKS = POLYGONS.replace("determinism-pentagons", "determinism-disks").replace(
-    "shape: polygon\n  sides: 5", "shape: disk"
-)
+# 100 pentagons (and as many disks) in the first 0.3 s of a compaction
+POLYGONS = scene(BOX, {
+    "name": "determinism-pentagons", "seed": 1, "sample.shape": "polygon", "sample.sides": 5,
+    "sample.count": 100, "sample.size_classes": STUDY_SIZES,
+    "solver.tolerance": 1.666e-4, "solver.gap_recovery_slop": 1.0e-4, "stages.shear": DELETE,
+    "stages.compaction.until": DELETE, "stages.compaction.max_duration": 0.3,
+    "stages.compaction.strain_rate": 0.676, "stages.compaction.stress_control_from": 0.1,
+    "output.every": 10,
+})  # fmt: skip
+DISKS = scene(POLYGONS, {"name": "determinism-disks", "sample.shape": "disk",
+                         "sample.sides": DELETE})  # fmt: skip
 
 # one process runs both configs, so both kernel families are compiled (or loaded) by it
 SCRIPT = """

@@ -7,6 +7,7 @@ from __future__ import annotations
 import h5py
 import numpy as np
 import pytest
+from scenes import BOX, scene
 
 from cdsim import read_run
 from cdsim.config import parse_text
@@ -14,34 +15,18 @@ from cdsim.engine.solver.problem import natural_map_residual
 from cdsim.run import run_config
 from scripts.lab import export_problem, methods
 
-CONFIG = """
-name: tiny-export
-seed: 3
-density: 2600.0
-friction: {grain_grain: 0.4, grain_wall: 0.0}
-sample:
-  shape: polygon
-  sides: 5
-  count: 30
-  size_classes:
-    - {diameter: 0.025, fraction: 0.5}
-    - {diameter: 0.0375, fraction: 0.5}
-  aspect_ratio: 2.0
-solver: {dt: 1.0e-3, tolerance: 1.0e-5, max_iterations: 5000, gap_recovery_time: 0.05,
-         gap_recovery_slop: 1.0e-4}
-stages:
-  - name: compaction
-    kind: isotropic
-    confining_stress: 1.0e4
-    max_duration: 0.3
-    until: {kinetic_energy: 1.0e-7, stress_error: 0.005, checks: 5, check_every: 20}
-  - name: shear
-    kind: biaxial
-    confining_stress: 1.0e4
-    velocity: 0.01
-    until: {duration: 0.01}
-output: {every: 1}
-"""
+# 30 elongated pentagons compacted tightly, then 10 steps of shear recorded one by one
+CONFIG = scene(BOX, {
+    "name": "tiny-export", "seed": 3, "sample.shape": "polygon", "sample.sides": 5,
+    "sample.count": 30, "sample.aspect_ratio": 2.0,
+    "sample.size_classes": [{"diameter": 0.025, "fraction": 0.5},
+                            {"diameter": 0.0375, "fraction": 0.5}],
+    "solver.tolerance": 1.0e-5, "solver.max_iterations": 5000, "solver.gap_recovery_slop": 1.0e-4,
+    "stages.compaction.max_duration": 0.3,
+    "stages.compaction.until": {"kinetic_energy": 1.0e-7, "stress_error": 0.005, "checks": 5,
+                                "check_every": 20},
+    "stages.shear.until": {"duration": 0.01}, "output.every": 1,
+})  # fmt: skip
 
 
 @pytest.fixture(scope="module")
