@@ -13,8 +13,9 @@ import numpy as np
 import yaml
 from specs import specs
 
-from cdsim.config import apply_overrides, key_parts, load_yaml
+from cdsim.config import apply_overrides, key_parts, load_config, load_yaml
 from cdsim.engine.model import WALL_FORCE, make_data, make_model
+from cdsim.run import run_config
 from scripts.stress.scenes import square_lattice
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "configs" / "examples"
@@ -55,6 +56,13 @@ STUDY_SIZES = [
     {"diameter": 0.05, "fraction": 0.16},
 ]
 
+# Two equilibrium tests of a compaction (an isotropic stage's until:): one a few tens of
+# grains meet within a few hundred steps, and one only a packing well at rest meets.
+LOOSE_EQUILIBRIUM = {"kinetic_energy": 1.0e-4, "stress_error": 0.05, "checks": 1,
+                     "check_every": 10}  # fmt: skip
+TIGHT_EQUILIBRIUM = {"kinetic_energy": 1.0e-7, "stress_error": 0.005, "checks": 5,
+                     "check_every": 20}  # fmt: skip
+
 DELETE = object()  # an override's value that deletes the key (a config without it)
 
 
@@ -91,6 +99,14 @@ def _item(node: Any, part: str | int) -> str | int:
     if isinstance(node, list) and isinstance(part, str):
         return next(i for i, item in enumerate(node) if item.get("name") == part)
     return part
+
+
+def run_scene(text: str, directory: Path, name: str = "tiny", out: Path | None = None) -> Path:
+    """Run the config ``text``, written as directory/<name>.yaml, quietly into ``out``
+    (default directory/<name>.h5); the run file's path."""
+    cfg = directory / f"{name}.yaml"
+    cfg.write_text(text)
+    return run_config(load_config(cfg), out or directory / f"{name}.h5", quiet=True)
 
 
 def disk_column(n=10, d=0.025, mu=0.4, dt=1e-3, tol=1e-6, relaxation=1.0):

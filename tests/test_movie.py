@@ -9,13 +9,11 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 from PIL import Image
-from scenes import BOX, scene
+from scenes import BOX, run_scene, scene
 
 from cdsim import read_run
 from cdsim.analysis.movie import MovieError, make_movie, movie_records
 from cdsim.cli import main
-from cdsim.config import load_config
-from cdsim.run import run_config
 
 TINY = scene(BOX, {
     "name": "tiny-movie", "seed": 3, "sample.shape": "polygon", "sample.sides": 5,
@@ -28,10 +26,7 @@ TINY = scene(BOX, {
 
 @pytest.fixture(scope="module")
 def run_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    d = tmp_path_factory.mktemp("movie")
-    cfg = d / "tiny.yaml"
-    cfg.write_text(TINY)
-    return run_config(load_config(cfg), d / "tiny.h5", quiet=True)
+    return run_scene(TINY, tmp_path_factory.mktemp("movie"))
 
 
 def test_records_of_a_stage(run_path: Path) -> None:

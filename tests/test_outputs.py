@@ -9,7 +9,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
-from scenes import BOX, scene
+from scenes import BOX, LOOSE_EQUILIBRIUM, run_scene, scene
 
 from cdsim.analysis import atomic_write
 
@@ -43,8 +43,7 @@ TINY = scene(BOX, {
     "name": "tiny-outputs", "seed": 2, "sample.count": 30,
     "solver": {"dt": 1.0e-3, "tolerance": 1.0e-4, "max_iterations": 500},
     "stages.compaction.max_duration": 0.3,
-    "stages.compaction.until": {"kinetic_energy": 1.0e-4, "stress_error": 0.05, "checks": 1,
-                                "check_every": 10},
+    "stages.compaction.until": LOOSE_EQUILIBRIUM,
     "stages.shear.until": {"eq": 0.003}, "output.every": 20,
 })  # fmt: skip
 
@@ -52,14 +51,9 @@ TINY = scene(BOX, {
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A tiny run written under umask 0022 (its run file is checked below)."""
-    from cdsim.config import load_config
-    from cdsim.run import run_config
-
     d = tmp_path_factory.mktemp("outputs")
-    cfg = d / "tiny.yaml"
-    cfg.write_text(TINY)
     with umask(0o022):
-        return run_config(load_config(cfg), d / "runs" / "tiny.h5", quiet=True)
+        return run_scene(TINY, d, out=d / "runs" / "tiny.h5")
 
 
 def test_every_file_cdsim_writes_is_0644_under_umask_0022(tiny_run: Path, tmp_path: Path) -> None:

@@ -7,12 +7,10 @@ from __future__ import annotations
 import h5py
 import numpy as np
 import pytest
-from scenes import BOX, scene
+from scenes import BOX, TIGHT_EQUILIBRIUM, run_scene, scene
 
 from cdsim import read_run
-from cdsim.config import parse_text
 from cdsim.engine.solver.problem import natural_map_residual
-from cdsim.run import run_config
 from scripts.lab import export_problem, methods
 
 # 30 elongated pentagons compacted tightly, then 10 steps of shear recorded one by one
@@ -23,8 +21,7 @@ CONFIG = scene(BOX, {
                             {"diameter": 0.0375, "fraction": 0.5}],
     "solver.tolerance": 1.0e-5, "solver.max_iterations": 5000, "solver.gap_recovery_slop": 1.0e-4,
     "stages.compaction.max_duration": 0.3,
-    "stages.compaction.until": {"kinetic_energy": 1.0e-7, "stress_error": 0.005, "checks": 5,
-                                "check_every": 20},
+    "stages.compaction.until": TIGHT_EQUILIBRIUM,
     "stages.shear.until": {"duration": 0.01}, "output.every": 1,
 })  # fmt: skip
 
@@ -32,11 +29,8 @@ CONFIG = scene(BOX, {
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     d = tmp_path_factory.mktemp("export")
-    cfg = d / "tiny.yaml"
-    cfg.write_text(CONFIG)
-    out = d / "tiny.h5"
-    run_config(parse_text(CONFIG, source=str(cfg)), out, quiet=True)
-    return cfg, out, d
+    out = run_scene(CONFIG, d)
+    return d / "tiny.yaml", out, d
 
 
 @pytest.fixture(scope="module")

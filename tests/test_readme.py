@@ -21,37 +21,25 @@ import sys
 from pathlib import Path
 
 import yaml
+from scenes import BOX, LOOSE_EQUILIBRIUM, scene
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 BIN = Path(sys.executable).parent
 TIMEOUT = 300
 
-TINY = """\
-name: {name}
-seed: 1
-density: 2600.0
-friction: {{grain_grain: 0.4, grain_wall: 0.0}}
-sample:
-  shape: {shape}
-  count: 20
-  size_classes:
-    - {{diameter: 0.025, fraction: 0.6}}
-    - {{diameter: 0.03, fraction: 0.4}}
-solver: {{dt: 1.0e-3, tolerance: 1.0e-3, max_iterations: 5000, gap_recovery_time: 0.05}}
-stages:
-  - name: compaction
-    kind: isotropic
-    confining_stress: 1.0e4
-    max_duration: 2.0
-    until: {{kinetic_energy: 1.0e-4, stress_error: 0.05, checks: 2, check_every: 10}}
-  - name: shear
-    kind: biaxial
-    confining_stress: 1.0e4
-    velocity: 0.002
-    until: {{eq: 0.01}}
-output: {{every: 10}}
-"""
+
+def _tiny(name: str, shape: str) -> str:
+    """20 grains (disks or pentagons) compacted, then sheared to eq = 0.01."""
+    polygons = {"sample.sides": 5} if shape == "polygon" else {}
+    return scene(BOX, {
+        "name": name, "seed": 1, "sample.shape": shape, **polygons, "sample.count": 20,
+        "solver.tolerance": 1.0e-3, "solver.max_iterations": 5000,
+        "stages.compaction.until": {**LOOSE_EQUILIBRIUM, "checks": 2},
+        "stages.shear.velocity": 0.002, "stages.shear.until": {"eq": 0.01}, "output.every": 10,
+    })  # fmt: skip
+
+
 SKIPPED = ("make demo", "# cluster.py")  # the first line of each block not run
 
 
@@ -67,11 +55,9 @@ def _tree(tmp: Path) -> Path:
     d = tmp / "project"
     (d / "configs/small").mkdir(parents=True)
     (d / "configs/sweeps").mkdir()
-    (d / "configs/pentagons.yaml").write_text(
-        TINY.format(name="S1-tiny", shape="polygon\n  sides: 5")
-    )
-    (d / "configs/disks.yaml").write_text(TINY.format(name="S2-tiny", shape="disk"))
-    (d / "configs/small/disks.yaml").write_text(TINY.format(name="S2-small-tiny", shape="disk"))
+    (d / "configs/pentagons.yaml").write_text(_tiny("S1-tiny", "polygon"))
+    (d / "configs/disks.yaml").write_text(_tiny("S2-tiny", "disk"))
+    (d / "configs/small/disks.yaml").write_text(_tiny("S2-small-tiny", "disk"))
     shutil.copy(ROOT / "configs/sweeps/example.yaml", d / "configs/sweeps/example.yaml")
     return d
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scenes import BOX, STUDY_SIZES, TIGHT_EQUILIBRIUM, scene
 
 from cdsim import read_run
 from cdsim.analysis import curves
@@ -13,34 +14,19 @@ from cdsim.run import build_scene, run_config
 SIGMA0 = 1.0e4
 VELOCITY = 0.01
 
-CONFIG = """
-name: tiny-{shape}
-seed: 3
-density: 2600.0
-friction: {{grain_grain: 0.4, grain_wall: 0.0}}
-sample:
-  shape: {shape}
-  {sides}
-  count: {count}
-  size_classes:
-    - {{diameter: 0.025, fraction: 0.5}}
-    - {{diameter: 0.0375, fraction: 0.34}}
-    - {{diameter: 0.05, fraction: 0.16}}
-  aspect_ratio: 2.0
-solver: {{dt: 1.0e-3, tolerance: 1.0e-5, max_iterations: 5000}}
-stages:
-  - name: compaction
-    kind: isotropic
-    confining_stress: 1.0e4
-    max_duration: 6.0
-    until: {{kinetic_energy: 1.0e-7, stress_error: 0.005, checks: 5, check_every: 20}}
-  - name: shear
-    kind: biaxial
-    confining_stress: 1.0e4
-    velocity: 0.01
-    until: {{eq: 0.01}}
-output: {{every: 20}}
-"""
+
+def _tiny(shape: str, count: int) -> str:
+    """``count`` grains (disks or pentagons) compacted to a tight equilibrium, then sheared
+    to eq = 0.01."""
+    polygons = {"sample.sides": 5} if shape == "polygon" else {}
+    return scene(BOX, {
+        "name": f"tiny-{shape}", "seed": 3, "sample.shape": shape, **polygons,
+        "sample.count": count, "sample.size_classes": STUDY_SIZES, "sample.aspect_ratio": 2.0,
+        "solver": {"dt": 1.0e-3, "tolerance": 1.0e-5, "max_iterations": 5000},
+        "stages.compaction.max_duration": 6.0, "stages.compaction.until": TIGHT_EQUILIBRIUM,
+        "stages.shear.until": {"eq": 0.01}, "output.every": 20,
+    })  # fmt: skip
+
 
 CONTACT_COLUMNS = {"i", "j", "kind", "x", "y", "nx", "ny", "fn", "ft", "gap", "lx", "ly", "contact"}
 BODY_COLUMNS = {"x", "y", "angle", "vx", "vy", "omega", "shape", "diameter"}
@@ -50,11 +36,7 @@ WALL_COLUMNS = {"name", "x", "y", "nx", "ny", "fx", "fy"}
 @pytest.fixture(scope="module", params=["disk", "polygon"])
 def tiny_run(request, tmp_path_factory):
     shape = request.param
-    text = CONFIG.format(
-        shape=shape,
-        sides="sides: 5" if shape == "polygon" else "",
-        count=80 if shape == "disk" else 60,
-    )
+    text = _tiny(shape, 80 if shape == "disk" else 60)
     config = parse_text(text, source=f"tiny-{shape}.yaml")
     out = tmp_path_factory.mktemp("run") / f"tiny-{shape}.h5"
     run_config(config, out, quiet=True)
@@ -65,11 +47,10 @@ def tiny_run(request, tmp_path_factory):
 
 def test_the_solver_keys_reach_the_model():
     """The solver section's keys arrive in the engine's Model unchanged."""
-    text = CONFIG.format(shape="disk", sides="", count=20).replace(
-        "max_iterations: 5000}",
-        "max_iterations: 5000, theta: 0.6, relaxation: 1.2, gap_recovery_time: 0.05, "
-        "gap_recovery_slop: 1.0e-4, threads: 2}",
-    )
+    text = scene(_tiny("disk", 20), {
+        "solver.theta": 0.6, "solver.relaxation": 1.2, "solver.gap_recovery_time": 0.05,
+        "solver.gap_recovery_slop": 1.0e-4, "solver.threads": 2,
+    })  # fmt: skip
     model = build_scene(parse_text(text, source="keys.yaml")).model
     assert (model.dt, model.theta, model.tolerance, model.max_iterations) == (1e-3, 0.6, 1e-5, 5000)
     assert (model.relaxation, model.threads) == (1.2, 2)

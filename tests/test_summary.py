@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from scenes import BOX, LOOSE_EQUILIBRIUM, run_scene, scene
 
 from cdsim import read_run
 from cdsim.cli import main
@@ -21,33 +22,6 @@ from cdsim.io.summary import PENETRATION_LIMIT, QUASI_STATIC_LIMIT, summary_line
 from cdsim.reporting import Reporter
 from cdsim.run import run_config
 
-SAMPLE = """\
-name: {name}
-seed: 2
-density: 2600.0
-friction: {{grain_grain: 0.4, grain_wall: 0.0}}
-sample:
-  shape: disk
-  count: 30
-  size_classes:
-    - {{diameter: 0.025, fraction: 0.6}}
-    - {{diameter: 0.03, fraction: 0.4}}
-solver: {{dt: 1.0e-3, tolerance: {tol}, max_iterations: {maxit}}}
-stages:
-{stages}
-output: {{every: {every}}}
-"""
-COMPACT = """\
-  - name: compaction
-    kind: isotropic
-    confining_stress: 1.0e4
-    max_duration: {dur}
-    until: {{kinetic_energy: 1.0e-4, stress_error: 0.05, checks: 1, check_every: 10}}
-"""
-SHEAR = """\
-  - {{name: shear, kind: biaxial, confining_stress: 1.0e4, velocity: {v},
-      until: {{duration: 0.01}}}}
-"""
 # two disks thrown at the floor at 5 m/s: an impact leaves about (1 - theta) h u of
 # penetration (README, "The time step"): 5e-3 m, 0.4 radii
 IMPACT = """\
@@ -84,8 +58,23 @@ def _config(tmp: Path, text: str, name: str = "c") -> Path:
     return p
 
 
-def _sample(name: str, stages: str, tol: float = 1e-4, maxit: int = 500, every: int = 10) -> str:
-    return SAMPLE.format(name=name, stages=stages, tol=tol, maxit=maxit, every=every)
+def _sample(name: str, stages: list, tol: float = 1e-4, maxit: int = 500, every: int = 10) -> str:
+    """30 disks in a box through ``stages`` (:func:`_compact`, :func:`_shear`)."""
+    solver = {"dt": 1.0e-3, "tolerance": tol, "max_iterations": maxit}
+    return scene(BOX, {"name": name, "seed": 2, "sample.count": 30, "solver": solver,
+                       "stages": stages, "output.every": every})  # fmt: skip
+
+
+def _compact(duration: float) -> dict:
+    """A compaction stopped by a loose equilibrium test, or at ``duration``."""
+    return {"name": "compaction", "kind": "isotropic", "confining_stress": 1.0e4,
+            "max_duration": duration, "until": LOOSE_EQUILIBRIUM}  # fmt: skip
+
+
+def _shear(velocity: float) -> dict:
+    """10 steps of biaxial compression at ``velocity``."""
+    return {"name": "shear", "kind": "biaxial", "confining_stress": 1.0e4, "velocity": velocity,
+            "until": {"duration": 0.01}}  # fmt: skip
 
 
 def _run(tmp: Path, text: str, *args: str) -> tuple[subprocess.CompletedProcess, Path]:
@@ -104,7 +93,7 @@ def _kinds(path: Path) -> list[str]:
 
 
 def test_max_duration_warns_even_quiet_and_fails_strict(tmp_path: Path) -> None:
-    text = _sample("short", COMPACT.format(dur=0.05), tol=1e-3, maxit=5000)
+    text = _sample("short", [_compact(0.05)], tol=1e-3, maxit=5000)
     res, out = _run(tmp_path, text, "--quiet")
     assert res.returncode == 0 and res.stdout == ""
     assert _kinds(out) == ["max_duration"]
@@ -122,11 +111,9 @@ def test_max_duration_warns_even_quiet_and_fails_strict(tmp_path: Path) -> None:
 
 
 def test_unconverged_steps_are_counted_step_by_step(tmp_path: Path) -> None:
-    stages = COMPACT.format(dur=0.06)
-    one = run_config(load_config(_config(tmp_path, _sample("u1", stages, 1e-12, 2, 1), "u1")),
-                     tmp_path / "u1.h5", quiet=True)  # fmt: skip
-    five = run_config(load_config(_config(tmp_path, _sample("u5", stages, 1e-12, 2, 5), "u5")),
-                      tmp_path / "u5.h5", quiet=True)  # fmt: skip
+    stages = [_compact(0.06)]
+    one = run_scene(_sample("u1", stages, 1e-12, 2, 1), tmp_path, "u1")
+    five = run_scene(_sample("u5", stages, 1e-12, 2, 5), tmp_path, "u5")
     with read_run(one) as a, read_run(five) as b:
         s1, s5 = a.steps, b.steps
         # a record a step: each record's own NLGS flag is its count
@@ -162,10 +149,10 @@ def test_inertia_above_the_quasi_static_limit(tmp_path: Path) -> None:
     from cdsim.protocol import stages
 
     assert QUASI_STATIC_LIMIT == stages.QUASI_STATIC_LIMIT
-    fast = _sample("fast", COMPACT.format(dur=0.05) + SHEAR.format(v=1.0), tol=1e-3, maxit=5000)
-    out = run_config(load_config(_config(tmp_path, fast)), tmp_path / "fast.h5", quiet=True)
-    slow = _sample("slow", COMPACT.format(dur=0.05) + SHEAR.format(v=1e-4), tol=1e-3, maxit=5000)
-    ref = run_config(load_config(_config(tmp_path, slow, "s")), tmp_path / "slow.h5", quiet=True)
+    fast = _sample("fast", [_compact(0.05), _shear(1.0)], tol=1e-3, maxit=5000)
+    out = run_scene(fast, tmp_path, "fast")
+    slow = _sample("slow", [_compact(0.05), _shear(1e-4)], tol=1e-3, maxit=5000)
+    ref = run_scene(slow, tmp_path, "slow")
     with read_run(out) as r:
         w = [w for w in r.warnings if w.kind == "inertia"]
         inertia = r.steps["inertia_number"].to_numpy()
@@ -176,7 +163,7 @@ def test_inertia_above_the_quasi_static_limit(tmp_path: Path) -> None:
 
 
 def test_deep_penetration_warns_and_is_the_contact_tables_deepest(tmp_path: Path) -> None:
-    out = run_config(load_config(_config(tmp_path, IMPACT)), tmp_path / "i.h5", quiet=True)
+    out = run_scene(IMPACT, tmp_path, "i")
     with read_run(out) as r:
         pen = r.steps["max_penetration"].to_numpy()
         for k in range(len(r)):  # a record a step: the column is its own table's deepest
