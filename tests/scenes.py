@@ -15,6 +15,7 @@ from specs import specs
 
 from cdsim.config import apply_overrides, key_parts, load_config, load_yaml
 from cdsim.engine.model import WALL_FORCE, make_data, make_model
+from cdsim.engine.shapes import SHAPE_DISK, SHAPE_POLYGON
 from cdsim.run import run_config
 from scripts.stress.scenes import square_lattice
 
@@ -109,26 +110,31 @@ def run_scene(text: str, directory: Path, name: str = "tiny", out: Path | None =
     return run_config(load_config(cfg), out or directory / f"{name}.h5", quiet=True)
 
 
+def on_wall(diameter, y, *, x=None, sides=None, angle=None, wall="floor", normal=(0.0, 1.0),
+            gravity=(0.0, -9.81), mu=0.4, **keys):  # fmt: skip
+    """Grains over one fixed wall through the origin (a floor, or a slope under tilted
+    gravity): disks, or regular polygons where ``sides`` > 0; positions (x default 0) and
+    angles (default 0); friction ``mu`` between grains and with the wall; ``keys``: more
+    keywords of :func:`specs` (solver settings, or a friction of their own)."""
+    n = len(diameter)
+    sides = np.zeros(n, dtype=int) if sides is None else np.asarray(sides)
+    model = make_model(
+        shape=np.where(sides > 0, SHAPE_POLYGON, SHAPE_DISK),
+        sides=sides,
+        diameter=diameter,
+        density=2600.0,
+        wall_name=(wall,),
+        wall_normal=[normal],
+        **specs(**{"gravity": gravity, "grain_grain": mu, "grain_wall": mu, **keys}),
+    )
+    x = np.zeros(n) if x is None else x
+    return model, make_data(model, x=x, y=y, angle=angle, wall_point=[[0.0, 0.0]])
+
+
 def disk_column(n=10, d=0.025, mu=0.4, dt=1e-3, tol=1e-6, relaxation=1.0):
     """n equal disks stacked on a floor at y = 0 under gravity."""
-    model = make_model(
-        shape=np.zeros(n),
-        sides=np.zeros(n),
-        diameter=np.full(n, d),
-        density=2600.0,
-        wall_name=("floor",),
-        wall_normal=[[0.0, 1.0]],
-        **specs(
-            gravity=(0.0, -9.81),
-            dt=dt,
-            grain_grain=mu,
-            grain_wall=mu,
-            tolerance=tol,
-            relaxation=relaxation,
-        ),
-    )
-    data = make_data(model, x=np.zeros(n), y=d / 2 + d * np.arange(n), wall_point=[[0.0, 0.0]])
-    return model, data
+    y = d / 2 + d * np.arange(n)
+    return on_wall(np.full(n, d), y, mu=mu, dt=dt, tolerance=tol, relaxation=relaxation)
 
 
 def disk_box(n=200, seed=0, mu=0.4, dt=1e-3, speed=0.5, ratio=2.0, tol=1e-5, box=None):

@@ -6,13 +6,12 @@ import math
 
 import numpy as np
 import pytest
-from specs import specs
+from scenes import on_wall
 
 from cdsim.config import DEFAULT_PARALLEL_TOLERANCE
 from cdsim.engine import partition
 from cdsim.engine.collide_polygon import polygon_polygon
 from cdsim.engine.contacts import KIND_EDGE_EDGE, KIND_POLYGON_WALL, ContactBuffer
-from cdsim.engine.model import make_data, make_model
 from cdsim.engine.shapes import polygon_inertia
 from cdsim.engine.simulate import contact_forces, step
 
@@ -44,19 +43,10 @@ def _pentagon_on_floor(gravity=(0.0, -G), angle0=0.0, rotate=0.0):
     def rot(v):
         return (c * v[0] - s * v[1], s * v[0] + c * v[1])
 
-    model = make_model(
-        shape=[1],
-        sides=[sides],
-        diameter=[d],
-        density=2600.0,
-        wall_name=("floor",),
-        wall_normal=[rot((0.0, 1.0))],
-        **specs(gravity=rot(gravity), dt=1e-3, grain_grain=0.5, grain_wall=0.5, tolerance=1e-10),
-    )
     x, y = rot((0.0, apothem))
-    data = make_data(model, x=[x], y=[y], angle=[flat_bottom_angle(sides) + angle0 + rotate],
-                     wall_point=[[0.0, 0.0]])  # fmt: skip
-    return model, data
+    angle = flat_bottom_angle(sides) + angle0 + rotate
+    return on_wall([d], [y], x=[x], sides=[sides], angle=[angle], normal=rot((0.0, 1.0)),
+                   gravity=rot(gravity), mu=0.5, tolerance=1e-10)  # fmt: skip
 
 
 def test_pentagon_resting_on_an_edge_on_a_floor():
@@ -81,10 +71,9 @@ def _polygon_stack(n_squares=4, top_pentagon=True, rotate=0.0, mu=0.5):
     """Squares stacked on a floor (flat faces), optionally a pentagon on top, flat face down."""
     d_sq = 0.05 * math.sqrt(2)  # side 0.05
     side = 0.05
-    shapes, sides, diam, pos, ang = [], [], [], [], []
+    sides, diam, pos, ang = [], [], [], []
     y = 0.0
     for _ in range(n_squares):
-        shapes.append(1)
         sides.append(4)
         diam.append(d_sq)
         pos.append((0.0, y + side / 2))
@@ -93,25 +82,14 @@ def _polygon_stack(n_squares=4, top_pentagon=True, rotate=0.0, mu=0.5):
     if top_pentagon:
         d = 0.04
         apothem = d / 2 * math.cos(math.pi / 5)
-        shapes.append(1)
         sides.append(5)
         diam.append(d)
         pos.append((0.02, y + apothem))  # overhanging: the two points carry unequal loads
         ang.append(flat_bottom_angle(5))
     c, s = math.cos(rotate), math.sin(rotate)
     pos = np.array([(c * px - s * py, s * px + c * py) for px, py in pos])
-    model = make_model(
-        shape=shapes,
-        sides=sides,
-        diameter=diam,
-        density=2600.0,
-        wall_name=("floor",),
-        wall_normal=[(-s, c)],
-        **specs(gravity=(G * s, -G * c), dt=1e-3, grain_grain=mu, grain_wall=mu, tolerance=1e-12),
-    )
-    data = make_data(model, x=pos[:, 0], y=pos[:, 1], angle=np.array(ang) + rotate,
-                     wall_point=[[0.0, 0.0]])  # fmt: skip
-    return model, data
+    return on_wall(diam, pos[:, 1], x=pos[:, 0], sides=sides, angle=np.array(ang) + rotate,
+                   normal=(-s, c), gravity=(G * s, -G * c), mu=mu, tolerance=1e-12)  # fmt: skip
 
 
 def _pair_loads(model, data):
@@ -151,22 +129,9 @@ def test_stack_of_squares_and_edge_edge_contact_carry_the_weight_above():
 def test_square_on_incline_sticks_or_slides(alpha_deg, mu):
     alpha = math.radians(alpha_deg)
     side = 0.05
-    model = make_model(
-        shape=[1],
-        sides=[4],
-        diameter=[side * math.sqrt(2)],
-        density=2600.0,
-        wall_name=("slope",),
-        wall_normal=[[0.0, 1.0]],
-        **specs(
-            gravity=(G * math.sin(alpha), -G * math.cos(alpha)),
-            dt=1e-3,
-            grain_grain=mu,
-            grain_wall=mu,
-            tolerance=1e-12,
-        ),
-    )
-    data = make_data(model, x=[0.0], y=[side / 2], angle=[math.pi / 4], wall_point=[[0, 0]])
+    gravity = (G * math.sin(alpha), -G * math.cos(alpha))
+    model, data = on_wall([side * math.sqrt(2)], [side / 2], sides=[4], angle=[math.pi / 4],
+                          wall="slope", gravity=gravity, mu=mu, tolerance=1e-12)  # fmt: skip
     run(model, data, 300)
     t = data.time
     if math.tan(alpha) < mu:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scenes import on_wall
 from specs import specs
 
 from cdsim.engine.model import WALL_FORCE, make_data, make_model
@@ -17,25 +18,8 @@ R = D / 2
 
 
 def _floor_disks(y, gravity, recovery_time, d=D, slop=0.0):
-    n = len(y)
-    model = make_model(
-        shape=np.zeros(n),
-        sides=np.zeros(n),
-        diameter=np.full(n, d),
-        density=2600.0,
-        wall_name=("floor",),
-        wall_normal=[[0.0, 1.0]],
-        **specs(
-            gravity=(0.0, gravity),
-            dt=1e-3,
-            grain_grain=0.4,
-            grain_wall=0.4,
-            tolerance=1e-10,
-            gap_recovery_time=recovery_time,
-            gap_recovery_slop=slop,
-        ),
-    )
-    return model, make_data(model, x=np.zeros(n), y=np.asarray(y), wall_point=[[0.0, 0.0]])
+    return on_wall(np.full(len(y), d), np.asarray(y), gravity=(0.0, gravity), tolerance=1e-10,
+                   gap_recovery_time=recovery_time, gap_recovery_slop=slop)  # fmt: skip
 
 
 @pytest.mark.parametrize("recovery_time", [0.02, 0.1])

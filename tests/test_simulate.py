@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from scenes import disk_box, disk_column, piston_box
+from scenes import disk_box, disk_column, on_wall, piston_box
 from specs import specs
 
 from cdsim.engine import simulate
@@ -47,22 +47,8 @@ def test_disk_on_incline_rolls_or_slides(mu, rolls):
     alpha = math.radians(20.0)
     g = 9.81
     d = 0.05
-    model = make_model(
-        shape=[0],
-        sides=[0],
-        diameter=[d],
-        density=2600.0,
-        wall_name=("slope",),
-        wall_normal=[[0.0, 1.0]],
-        **specs(
-            gravity=(g * math.sin(alpha), -g * math.cos(alpha)),
-            dt=1e-3,
-            grain_grain=mu,
-            grain_wall=mu,
-            tolerance=1e-10,
-        ),
-    )
-    data = make_data(model, x=[0.0], y=[d / 2], wall_point=[[0.0, 0.0]])
+    gravity = (g * math.sin(alpha), -g * math.cos(alpha))
+    model, data = on_wall([d], [d / 2], wall="slope", gravity=gravity, mu=mu, tolerance=1e-10)
     nsteps = 400
     run(model, data, nsteps)
     t = data.time
@@ -154,25 +140,8 @@ def test_disk_pairs_are_disk_disk_kind():
 def _sunk_disk(recovery_time: float, sink: float, method: str = "velocity"):
     """One disk on a floor under gravity, its centre `sink` below resting height, at rest."""
     d = 0.025
-    model = make_model(
-        shape=np.zeros(1),
-        sides=np.zeros(1),
-        diameter=np.full(1, d),
-        density=2600.0,
-        wall_name=("floor",),
-        wall_normal=[[0.0, 1.0]],
-        **specs(
-            gravity=(0.0, -9.81),
-            dt=1e-3,
-            grain_grain=0.4,
-            grain_wall=0.4,
-            tolerance=1e-9,
-            gap_recovery_time=recovery_time,
-            gap_recovery=method,
-        ),
-    )
-    data = make_data(model, x=[0.0], y=[d / 2 - sink], wall_point=[[0.0, 0.0]])
-    return model, data
+    return on_wall([d], [d / 2 - sink], tolerance=1e-9, gap_recovery_time=recovery_time,
+                   gap_recovery=method)  # fmt: skip
 
 
 def test_the_named_stages_run_in_turn_are_a_step():
