@@ -228,14 +228,20 @@ def test_error_not_hdf5(tmp_path):
         read_run(tmp_path / "missing.h5")
 
 
+def _refused(path: Path, match: str) -> None:
+    """Neither read_run nor RunWriter.resume (with the config hash the file was written
+    with) opens the file: both raise RunFileError saying why."""
+    with pytest.raises(RunFileError, match=match):
+        read_run(path)
+    with pytest.raises(RunFileError, match=match):
+        RunWriter.resume(path, config_hash=kw.CONFIG_HASH)
+
+
 def test_error_hdf5_but_not_a_run_file(tmp_path):
     path = tmp_path / "other.h5"
     with h5py.File(path, "w") as f:
         f["x"] = np.arange(10)
-    with pytest.raises(RunFileError, match="not a cdsim run file"):
-        read_run(path)
-    with pytest.raises(RunFileError, match="not a cdsim run file"):
-        RunWriter.resume(path, config_hash="x")
+    _refused(path, "not a cdsim run file")
 
 
 def test_error_truncated(tmp_path):
@@ -244,10 +250,7 @@ def test_error_truncated(tmp_path):
     size = path.stat().st_size
     with open(path, "r+b") as fh:
         fh.truncate(size // 2)
-    with pytest.raises(RunFileError, match="truncated"):
-        read_run(path)
-    with pytest.raises(RunFileError, match="truncated"):
-        RunWriter.resume(path, config_hash=kw.CONFIG_HASH)
+    _refused(path, "truncated")
 
 
 def test_error_newer_schema(tmp_path):
@@ -255,10 +258,7 @@ def test_error_newer_schema(tmp_path):
     _write(path, 2)
     with h5py.File(path, "r+") as f:
         f.attrs["schema_version"] = SCHEMA_VERSION + 1
-    with pytest.raises(RunFileError, match="newer than this cdsim supports"):
-        read_run(path)
-    with pytest.raises(RunFileError, match="newer"):
-        RunWriter.resume(path, config_hash=kw.CONFIG_HASH)
+    _refused(path, "newer than this cdsim supports")
 
 
 def test_refuses_overwrite_without_force(tmp_path):
