@@ -32,8 +32,8 @@ from scenes import BOX, scene
 
 from cdsim import read_run
 from cdsim.config import load_config
-from cdsim.io import RunFileError
 from cdsim.run import RunInterrupted, run_config
+from scripts.stress.io import records
 
 CDSIM = Path(sys.executable).with_name("cdsim")
 TIMEOUT = 90  # s: bound on any one subprocess (a whole tiny run takes a few seconds)
@@ -71,20 +71,11 @@ def _run(cfg: Path, out: Path, *extra: str, **kw) -> tuple[int, str, str]:
     return _finish(_start(cfg, out, *extra, **kw))
 
 
-def _records(path: Path) -> int:
-    """Complete records of a run file being written (-1: none readable yet)."""
-    try:
-        with read_run(path) as run:
-            return len(run)
-    except RunFileError:
-        return -1
-
-
 def _wait_records(path: Path, n: int, proc: subprocess.Popen, timeout: float = 60) -> int:
     """Poll read_run until the file has n records or the process has ended."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
-        k = _records(path)
+        k = records(path)
         if k >= n or proc.poll() is not None:
             return k
         time.sleep(0.05)

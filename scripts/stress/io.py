@@ -117,6 +117,8 @@ def start(cwd: Path, *args: str) -> subprocess.Popen:
 
 
 def records(path: Path) -> int:
+    """Complete records of a run file, also one being written (-1: none readable yet);
+    tests/test_reliability.py polls a live run with it too."""
     from cdsim import read_run
     from cdsim.io import RunFileError
 
