@@ -159,7 +159,7 @@ def _run_config(
     stop_after: Callable[[Progress], bool] | None,
     intr: Interrupt,
 ) -> Path:
-    from cdsim.io import RunFileError, RunWriter, clear_stale_lock, read_run
+    from cdsim.io import RunFileError, RunWriter, read_run
 
     def stopped_before(what: str) -> RunInterrupted:
         return RunInterrupted(f"interrupted ({intr.name}) {what}", out, data.step, intr.signum)
@@ -192,8 +192,13 @@ def _run_config(
         if st is not None:
             stage_state = restore_state(data, st)
         if same and stage_state.done and stage_state.index == len(config.stages) - 1:
-            rep.say(f"{out}: run already complete; nothing written")  # not even opened
-            clear_stale_lock(out)  # of a writer killed while closing it
+            # its writer may have been killed after its last record or while closing:
+            # then the file is closed as it would have (a file with nothing beside it
+            # is not even opened)
+            if RunWriter.settle(out):
+                rep.say(f"{out}: run already complete; closed it (its writer had not)")
+            else:
+                rep.say(f"{out}: run already complete; nothing written")
             return out
         writer, n_written = RunWriter.resume(out, config_hash=chash)  # refuses another config
         if n_written != n:

@@ -25,6 +25,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pandas as pd
 import pytest
@@ -219,6 +220,9 @@ def test_sigkill_at_random_moments_then_resume(tiny, tmp_path):
         delays.append(round(time.monotonic() - t0, 2))
         if rc == 0:  # it ran to the end before the kill: check it, then start afresh
             _assert_same_run(path, ref)
+            # a complete run leaves nothing beside its file (a resume of a file whose writer
+            # was killed after its last record closes it and removes its journal)
+            assert sorted(p.name for p in tmp_path.iterdir()) == ["killed.h5"], delays
             path.unlink()
             seen = 0
             continue
@@ -239,6 +243,44 @@ def test_sigkill_at_random_moments_then_resume(tiny, tmp_path):
     assert rc == 0, err
     _assert_same_run(path, ref)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["killed.h5"]  # nothing left beside
+
+
+_KILL_AFTER_THE_LAST_RECORD = """
+import os, signal, sys
+import h5py
+from cdsim.io import RunWriter
+path, when = sys.argv[1], sys.argv[2]
+with h5py.File(path, "r") as f:
+    chash = f.attrs["config_hash"]
+chash = chash.decode() if isinstance(chash, bytes) else str(chash)
+w, n = RunWriter.resume(path, config_hash=chash)  # open for appending: journal, file open
+if when == "while closing":
+    w._end_session()  # the file closed cleanly; its journal not yet removed
+os.kill(os.getpid(), signal.SIGKILL)
+"""
+
+
+@pytest.mark.parametrize("when", ["before closing", "while closing"])
+def test_a_writer_killed_after_its_last_record_then_resume_closes_the_file(tiny, tmp_path, when):
+    """Killed after its last record, before closing (the file left open beside its journal)
+    or while closing (a clean file beside its journal): the resume has nothing to run and
+    leaves the file as a clean close does, with nothing beside it, the same records."""
+    cfg, ref = tiny.cfg, tiny.ref
+    path = tmp_path / "last.h5"
+    shutil.copy2(ref, path)
+    proc = subprocess.run(
+        [sys.executable, "-c", _KILL_AFTER_THE_LAST_RECORD, str(path), when],
+        capture_output=True, text=True, timeout=TIMEOUT,
+    )  # fmt: skip
+    assert proc.returncode == -signal.SIGKILL, proc.stderr
+    assert (tmp_path / "last.h5.journal").exists()  # as the killed writer left it
+    rc, out, err = _run(cfg, path, "--resume")
+    assert rc == 0, err
+    assert "run already complete" in out + err and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["last.h5"]
+    with h5py.File(path, "r"):  # closed cleanly: plain HDF5 opens it
+        pass
+    _assert_same_run(path, ref)
 
 
 def test_resume_of_a_complete_run_changes_nothing(tiny, tmp_path):

@@ -25,6 +25,23 @@ chunk's address is where the direct write ended the file (checked by reading
 the bytes back; else HDF5's own, linear-time, lookup), so an append costs the
 same at any record count.
 
+Which journal counts. A journal belongs to the run file whose root attribute
+``generation`` (a random id each physical file gets when it is built,
+:func:`cdsim.io.build.build_file`) its header names, and it counts only while
+that file is left open by its writer (live, or killed before closing it): then
+it alone says which records are complete, and a resume rebuilds the file from
+it. Any other journal is stale and is never trusted: one beside no run file,
+one beside a cleanly closed file (its writer was killed between closing the
+file and removing the journal: the closed file is complete on its own), one
+naming another generation (beside a file left open, readers refuse the pair as
+damaged). A writer, holding the lock, removes a stale journal:
+``RunWriter.create`` before the new file takes the run file's name (so no
+moment shows a new file beside a journal that is not its own; with ``force``,
+the replaced file's records are given up from then on), ``RunWriter.resume``
+(the journal of a new session replaces it; a clean file without records keeps
+none), ``RunWriter.settle`` (a complete run: a resume that appends nothing) and
+``RunWriter.close`` (after the clean close).
+
 A writer holds an exclusive lock (``flock`` of the hidden ``.<run>.h5.lock``
 beside the file, released by the kernel if it dies); a second writer is
 refused. Its temporaries (``.<run>.h5.<pid>.tmp``, ``.<run>.h5.journal.<pid>.tmp``)

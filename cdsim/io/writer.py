@@ -19,6 +19,11 @@ One writer at a time: it holds the file's lock from create or resume to close.
 - :meth:`RunWriter.close` closes the HDF5 file cleanly, then deletes the
   journal (a clean file is authoritative; a stale journal beside it is
   ignored).
+- Which journal counts, and who removes a stale one, is
+  :mod:`cdsim.io.journal`'s contract: :meth:`RunWriter.create` removes one of
+  no file (or of the file it replaces) before its new file takes the name;
+  :meth:`RunWriter.settle` leaves a complete run's file as :meth:`close`
+  would, after a writer killed after its last record or while closing.
 - Durability is against the process being killed (data are in the operating
   system once ``append`` returns); against a power loss pass ``fsync=True``.
 """
@@ -46,6 +51,7 @@ from cdsim.io.journal import (
     HAVE_LOCKS,
     LockHeld,
     acquire_lock,
+    clear_stale_lock,
     entries_from_clean,
     fsync_dir,
     fsync_file,
@@ -75,7 +81,7 @@ from cdsim.io.layout import (
     names_array,
     new_column,
 )
-from cdsim.io.reader import H5Source, open_source, read_static
+from cdsim.io.reader import H5Source, Source, open_source, read_static
 
 # --------------------------------------------------------------------------- helpers
 
@@ -110,6 +116,30 @@ def _open_swmr_write(path: Path) -> h5py.File:
             "e.g. by read_run in this process?"
         ) from exc
     return h5py.File(fid)
+
+
+def _remove(path: Path) -> bool:
+    """Remove the file at path; whether there was one."""
+    try:
+        path.unlink()
+    except FileNotFoundError:
+        return False
+    return True
+
+
+def _is_clean(src: Source) -> bool:
+    """Whether src is a cleanly closed file whose datasets hold exactly its records."""
+    return isinstance(src, H5Source) and src.f.mode == "r" and src.exact() and not src.f.swmr_mode
+
+
+def _resume_error(path: Path, exc: OSError) -> RunFileError | DiskFullError:
+    if is_space_error(exc):  # the file is as it was (a failed copy is removed)
+        return DiskFullError(
+            f"{path}: resuming failed for lack of room: {exc.strerror} (errno "
+            f"{exc.errno}); the file keeps its complete records; "
+            + space_message("a resume", resume_space_needed(path), path.parent)
+        )
+    return RunFileError(f"{path}: truncated or unreadable run file ({exc})")
 
 
 # --------------------------------------------------------------------------- writer
@@ -194,8 +224,11 @@ class RunWriter:
                     + space_message("the run file without records", need, path.parent)
                     + ", and its records need more; nothing was written"
                 ) from exc
+            # A journal at this name is not the new file's: it is of no file, or of the
+            # file being replaced. It goes first, so that the new file never sits beside it.
+            if _remove(w._journal):
+                fsync_dir(path.parent)
             os.replace(tmp, path)
-            w._journal.unlink(missing_ok=True)  # a stale one, of the file just replaced
             fsync_dir(path.parent)
         except BaseException:
             w._unlock()
@@ -241,49 +274,17 @@ class RunWriter:
                 meta = json.loads(attr_value(src.f.attrs.get("meta", "{}")))
                 w._init_meta(meta, read_static(src.f))
                 w._segs, w._steps, w._n = src.segs, src.steps, src.n
-                reuse = isinstance(src, H5Source) and src.f.mode == "r" and src.exact()
-                reuse = reuse and not src.f.swmr_mode
-                if not reuse:
-                    need = resume_space_needed(path)
-                    free, limit = free_space(path.parent)
-                    if need > free or (limit is not None and need > limit):
-                        raise DiskFullError(
-                            f"{path}: resuming copies its {src.n} complete records into a "
-                            "fresh file beside it: "
-                            + space_message("the copy", need, path.parent)
-                            + ": free some space (or raise the limit), then resume again; "
-                            "the file is unchanged"
-                        )
-                    tmp = tmp_path_of(path)
-                    try:
-                        build_file(
-                            tmp,
-                            src=src,
-                            root_kw=None,
-                            static=None,
-                            segs=w._segs,
-                            steps=w._steps,
-                        )
-                        src.close()
-                        os.replace(tmp, path)
-                        fsync_dir(path.parent)
-                    finally:
-                        tmp.unlink(missing_ok=True)
+                if not _is_clean(src):
+                    w._rebuild(src)
             finally:
                 src.close()
             if w._steps:
-                w._start_session()
+                w._start_session()  # its journal replaces a stale one
             else:
-                w._journal.unlink(missing_ok=True)
+                w._journal.unlink(missing_ok=True)  # stale: the file is clean
         except OSError as exc:
             w._unlock()
-            if is_space_error(exc):  # the file is as it was (a failed copy is removed)
-                raise DiskFullError(
-                    f"{path}: resuming failed for lack of room: {exc.strerror} (errno "
-                    f"{exc.errno}); the file keeps its complete records; "
-                    + space_message("a resume", resume_space_needed(path), path.parent)
-                ) from exc
-            raise RunFileError(f"{path}: truncated or unreadable run file ({exc})") from exc
+            raise _resume_error(path, exc) from exc
         except (KeyError, ValueError) as exc:
             w._unlock()
             raise RunFileError(f"{path}: truncated or unreadable run file ({exc})") from exc
@@ -291,6 +292,74 @@ class RunWriter:
             w._unlock()
             raise
         return w, w._n
+
+    @classmethod
+    def settle(cls, path: str | os.PathLike) -> bool:
+        """Leave a run file that gets no more records as :meth:`close` leaves one.
+
+        For a complete run (its resume appends nothing, so it opens no writer). A
+        writer killed after its last append leaves its file open beside its journal,
+        which lists the complete records; one killed while closing leaves a clean
+        file beside a journal that no longer counts; either leaves its lock file.
+        Here, with the lock held: a file left open is rebuilt from its journal into a
+        clean file, as :meth:`resume` does (the same records, bit for bit, and the
+        same room needed, else :class:`DiskFullError` and the file unchanged); then
+        the journal and the lock file are removed. A file with no journal beside it
+        is not opened, only a dead writer's lock file removed
+        (:func:`cdsim.io.journal.clear_stale_lock`). Returns whether the file was
+        rebuilt. Raises :class:`RunFileError` when a live writer holds it.
+        """
+        path = Path(path)
+        w = cls(path)
+        if not w._journal.exists():
+            clear_stale_lock(path)
+            return False
+        w._lock()
+        rebuilt = False
+        try:
+            remove_stale_tmps(path)
+            src = open_source(path)
+            try:
+                if not _is_clean(src):
+                    w._segs, w._steps = src.segs, src.steps
+                    w._rebuild(src)
+                    rebuilt = True
+            finally:
+                src.close()
+            w._journal.unlink(missing_ok=True)  # stale now: the file is clean
+            fsync_dir(path.parent)
+        except OSError as exc:
+            raise _resume_error(path, exc) from exc
+        except (KeyError, ValueError) as exc:
+            raise RunFileError(f"{path}: truncated or unreadable run file ({exc})") from exc
+        finally:
+            w._unlock()
+        return rebuilt
+
+    def _rebuild(self, src: Source) -> None:
+        """Replace the file by a clean copy of src's complete records (``self._segs``).
+
+        Refuses (:class:`DiskFullError`, the file unchanged) when the copy does not fit.
+        """
+        path = self.path
+        need = resume_space_needed(path)
+        free, limit = free_space(path.parent)
+        if need > free or (limit is not None and need > limit):
+            raise DiskFullError(
+                f"{path}: resuming copies its {src.n} complete records into a "
+                "fresh file beside it: "
+                + space_message("the copy", need, path.parent)
+                + ": free some space (or raise the limit), then resume again; "
+                "the file is unchanged"
+            )
+        tmp = tmp_path_of(path)
+        try:
+            build_file(tmp, src=src, root_kw=None, static=None, segs=self._segs, steps=self._steps)
+            src.close()
+            os.replace(tmp, path)
+            fsync_dir(path.parent)
+        finally:
+            tmp.unlink(missing_ok=True)
 
     def _init_meta(self, meta: dict, static: dict) -> None:
         units = meta.get("units")
