@@ -95,17 +95,24 @@ class _Group(click.Group):
              **extra):  # fmt: skip
         if not standalone_mode:
             return super().main(args, prog_name, complete_var, standalone_mode, **extra)
+        from .signals import route_swallowed
+
         old = {}
         _STOPPED.clear()
         _STOPPED["signum"] = 0
+        _STOPPED["live"] = True
         for sig in _STOP:  # each a KeyboardInterrupt that remembers its signal
             with contextlib.suppress(ValueError):  # not the main thread
                 old[sig] = signal.signal(sig, _stop_now)
+        # one raised where Python only prints it (a weakref callback): the signal again
+        unroute = route_swallowed(KeyboardInterrupt, _swallowed)
         try:
             code = self._run_main(args, prog_name, complete_var, **extra)
         except SystemExit as e:
             code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
         finally:
+            _STOPPED["live"] = False
+            unroute()
             if _COMMAND:  # the command has ended (its outputs are whole, or none): a signal
                 for sig in old:  # now must not kill it by the default action while Python
                     signal.signal(sig, signal.SIG_IGN)  # finalizes, without a word
@@ -348,18 +355,35 @@ def _stop_now(signum, frame) -> None:  # noqa: ANN001
     SIGTERM or SIGHUP while the command cleans up after the first is ignored (SIGKILL
     still ends it); every Ctrl-C raises."""
     if _in_finalizer(frame):  # Python would only print it: the same signal again, later
-        import threading
-
-        _STOPPED["signum"] = _STOPPED["signum"] or signum
-        _STOPPED["again"] = signum
-        again = threading.Timer(0.05, os.kill, (os.getpid(), signum))
-        again.daemon = True
-        again.start()
+        _again(signum)
         return
     if _STOPPED["signum"] and signum != signal.SIGINT and _STOPPED.pop("again", 0) != signum:
         return
     _STOPPED["signum"] = _STOPPED["signum"] or signum
     raise _StopSignal(signum)
+
+
+def _again(signum: int) -> None:
+    """Deliver signum again in 50 ms (out of the finalizer it landed in), while the command
+    runs; remembered meanwhile, so that a command ending first says it was interrupted."""
+    import threading
+
+    _STOPPED["signum"] = _STOPPED["signum"] or signum
+    _STOPPED["again"] = signum
+    again = threading.Timer(0.05, _resend, (signum,))
+    again.daemon = True
+    again.start()
+
+
+def _resend(signum: int) -> None:
+    if _STOPPED.get("live"):  # not after the command has ended (nor to another's handler)
+        os.kill(os.getpid(), signum)
+
+
+def _swallowed(exc: BaseException) -> None:
+    """A KeyboardInterrupt Python swallowed (raised in a weakref callback, say): unprinted,
+    its signal is delivered again (:func:`cdsim.signals.route_swallowed`)."""
+    _again(getattr(exc, "signum", signal.SIGINT))
 
 
 def _in_finalizer(frame, depth: int = 64) -> bool:  # noqa: ANN001

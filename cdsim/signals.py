@@ -3,11 +3,15 @@
 Contract: inside ``with Interrupt() as intr`` the three signals (those the platform has)
 set ``intr.flag`` instead of killing the process; the run checks the flag after each
 step and raises :class:`RunInterrupted`, whose exit status is the shell's 128 + signum.
+:func:`route_swallowed` keeps the KeyboardInterrupt a handler raises where Python cannot
+propagate it (a finalizer, a weakref callback) from being printed and lost.
 """
 
 from __future__ import annotations
 
 import signal
+import sys
+from collections.abc import Callable
 from pathlib import Path
 
 
@@ -73,3 +77,35 @@ class Interrupt:
             for sig, old in self._old.items():
                 signal.signal(sig, old)
             self._old.clear()
+
+
+def route_swallowed(
+    kind: type[BaseException], callback: Callable[[BaseException], None]
+) -> Callable[[], None]:
+    """Hand ``callback`` every exception of type ``kind`` that Python swallows, unprinted.
+
+    Python cannot propagate an exception out of a finalizer (``__del__``), a weakref
+    callback (``WeakValueDictionary``'s removal of a dead entry, for one) or a garbage
+    collector callback: it prints "Exception ignored in ..." and a traceback through
+    :data:`sys.unraisablehook` and goes on. A signal handler that raises (a
+    KeyboardInterrupt) while such code runs loses its exception that way, and the
+    command it was meant to stop runs on. Until the returned function is called, such an
+    exception of ``kind`` goes to ``callback`` (which can deliver the signal again, once
+    out of there) instead of being printed; every other one goes to the hook that was in
+    place, which the returned function puts back.
+    """
+    previous = sys.unraisablehook
+
+    def hook(unraisable) -> None:  # noqa: ANN001
+        if isinstance(unraisable.exc_value, kind):
+            callback(unraisable.exc_value)
+        else:
+            previous(unraisable)
+
+    sys.unraisablehook = hook
+
+    def restore() -> None:
+        if sys.unraisablehook is hook:
+            sys.unraisablehook = previous
+
+    return restore
