@@ -25,6 +25,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pandas as pd
 import pytest
@@ -32,8 +33,8 @@ from scenes import BOX, scene
 
 from cdsim import read_run
 from cdsim.config import load_config
-from cdsim.io import RunFileError
 from cdsim.run import RunInterrupted, run_config
+from scripts.stress.io import records
 
 CDSIM = Path(sys.executable).with_name("cdsim")
 TIMEOUT = 90  # s: bound on any one subprocess (a whole tiny run takes a few seconds)
@@ -71,20 +72,11 @@ def _run(cfg: Path, out: Path, *extra: str, **kw) -> tuple[int, str, str]:
     return _finish(_start(cfg, out, *extra, **kw))
 
 
-def _records(path: Path) -> int:
-    """Complete records of a run file being written (-1: none readable yet)."""
-    try:
-        with read_run(path) as run:
-            return len(run)
-    except RunFileError:
-        return -1
-
-
 def _wait_records(path: Path, n: int, proc: subprocess.Popen, timeout: float = 60) -> int:
     """Poll read_run until the file has n records or the process has ended."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
-        k = _records(path)
+        k = records(path)
         if k >= n or proc.poll() is not None:
             return k
         time.sleep(0.05)
@@ -228,6 +220,9 @@ def test_sigkill_at_random_moments_then_resume(tiny, tmp_path):
         delays.append(round(time.monotonic() - t0, 2))
         if rc == 0:  # it ran to the end before the kill: check it, then start afresh
             _assert_same_run(path, ref)
+            # a complete run leaves nothing beside its file (a resume of a file whose writer
+            # was killed after its last record closes it and removes its journal)
+            assert sorted(p.name for p in tmp_path.iterdir()) == ["killed.h5"], delays
             path.unlink()
             seen = 0
             continue
@@ -248,6 +243,44 @@ def test_sigkill_at_random_moments_then_resume(tiny, tmp_path):
     assert rc == 0, err
     _assert_same_run(path, ref)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["killed.h5"]  # nothing left beside
+
+
+_KILL_AFTER_THE_LAST_RECORD = """
+import os, signal, sys
+import h5py
+from cdsim.io import RunWriter
+path, when = sys.argv[1], sys.argv[2]
+with h5py.File(path, "r") as f:
+    chash = f.attrs["config_hash"]
+chash = chash.decode() if isinstance(chash, bytes) else str(chash)
+w, n = RunWriter.resume(path, config_hash=chash)  # open for appending: journal, file open
+if when == "while closing":
+    w._end_session()  # the file closed cleanly; its journal not yet removed
+os.kill(os.getpid(), signal.SIGKILL)
+"""
+
+
+@pytest.mark.parametrize("when", ["before closing", "while closing"])
+def test_a_writer_killed_after_its_last_record_then_resume_closes_the_file(tiny, tmp_path, when):
+    """Killed after its last record, before closing (the file left open beside its journal)
+    or while closing (a clean file beside its journal): the resume has nothing to run and
+    leaves the file as a clean close does, with nothing beside it, the same records."""
+    cfg, ref = tiny.cfg, tiny.ref
+    path = tmp_path / "last.h5"
+    shutil.copy2(ref, path)
+    proc = subprocess.run(
+        [sys.executable, "-c", _KILL_AFTER_THE_LAST_RECORD, str(path), when],
+        capture_output=True, text=True, timeout=TIMEOUT,
+    )  # fmt: skip
+    assert proc.returncode == -signal.SIGKILL, proc.stderr
+    assert (tmp_path / "last.h5.journal").exists()  # as the killed writer left it
+    rc, out, err = _run(cfg, path, "--resume")
+    assert rc == 0, err
+    assert "run already complete" in out + err and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["last.h5"]
+    with h5py.File(path, "r"):  # closed cleanly: plain HDF5 opens it
+        pass
+    _assert_same_run(path, ref)
 
 
 def test_resume_of_a_complete_run_changes_nothing(tiny, tmp_path):
