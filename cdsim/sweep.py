@@ -504,15 +504,21 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child before e
 
 def _complete_already(config: str, run_file: str) -> bool:
     """Whether the member's run file is a complete run of its config (a resume would
-    do nothing): read from the file, no process started."""
+    do nothing): read from the file, no process started. A complete file that a writer
+    killed after its last record left open, or beside its journal, is settled as the
+    resume of a complete run settles it (:meth:`cdsim.io.RunWriter.settle`)."""
     if not Path(run_file).exists():
         return False
     try:
         from cdsim.config import load_config
+        from cdsim.io import RunWriter
         from cdsim.run import run_complete
 
-        return run_complete(load_config(config), run_file)
-    except Exception:  # unreadable or another config: let `cdsim run --resume` say why
+        if not run_complete(load_config(config), run_file):
+            return False
+        RunWriter.settle(run_file)
+        return True
+    except Exception:  # unreadable, another config, a live writer: `cdsim run` says why
         return False
 
 

@@ -283,6 +283,28 @@ def test_a_writer_killed_after_its_last_record_then_resume_closes_the_file(tiny,
     _assert_same_run(path, ref)
 
 
+@pytest.mark.parametrize("when", ["before closing", "while closing"])
+def test_a_sweep_member_killed_after_its_last_record_is_settled_not_rerun(tiny, tmp_path, when):
+    """A sweep counts such a member complete without a process, and leaves its file as a
+    clean close does: nothing beside it, the same records."""
+    from cdsim.sweep import run_member
+
+    cfg, ref = tiny.cfg, tiny.ref
+    path = tmp_path / "member.h5"
+    shutil.copy2(ref, path)
+    proc = subprocess.run(
+        [sys.executable, "-c", _KILL_AFTER_THE_LAST_RECORD, str(path), when],
+        capture_output=True, text=True, timeout=TIMEOUT,
+    )  # fmt: skip
+    assert proc.returncode == -signal.SIGKILL, proc.stderr
+    res = run_member(str(cfg), str(path))
+    assert res["status"] == "complete" and res["noop"], res
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["member.h5"]
+    with h5py.File(path, "r"):
+        pass
+    _assert_same_run(path, ref)
+
+
 def test_resume_of_a_complete_run_changes_nothing(tiny, tmp_path):
     cfg, ref = tiny.cfg, tiny.ref
     path = tmp_path / "complete.h5"
