@@ -260,27 +260,38 @@ os.kill(os.getpid(), signal.SIGKILL)
 """
 
 
-@pytest.mark.parametrize("when", ["before closing", "while closing"])
-def test_a_writer_killed_after_its_last_record_then_resume_closes_the_file(tiny, tmp_path, when):
-    """Killed after its last record, before closing (the file left open beside its journal)
-    or while closing (a clean file beside its journal): the resume has nothing to run and
-    leaves the file as a clean close does, with nothing beside it, the same records."""
-    cfg, ref = tiny.cfg, tiny.ref
-    path = tmp_path / "last.h5"
+def _killed_after_the_last_record(ref: Path, path: Path, when: str) -> Path:
+    """A copy of the complete run ``ref`` at ``path``, reopened by a writer that is
+    SIGKILLed before closing it or while closing it (its journal left beside it)."""
     shutil.copy2(ref, path)
     proc = subprocess.run(
         [sys.executable, "-c", _KILL_AFTER_THE_LAST_RECORD, str(path), when],
         capture_output=True, text=True, timeout=TIMEOUT,
     )  # fmt: skip
     assert proc.returncode == -signal.SIGKILL, proc.stderr
-    assert (tmp_path / "last.h5.journal").exists()  # as the killed writer left it
-    rc, out, err = _run(cfg, path, "--resume")
-    assert rc == 0, err
-    assert "run already complete" in out + err and "Traceback" not in err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["last.h5"]
-    with h5py.File(path, "r"):  # closed cleanly: plain HDF5 opens it
+    assert path.with_name(path.name + ".journal").exists()  # as the killed writer left it
+    return path
+
+
+def _closed_alone(path: Path, ref: Path) -> None:
+    """``path`` as a clean close leaves it: nothing beside it, plain HDF5 opens it, the
+    records of ``ref``."""
+    assert sorted(p.name for p in path.parent.iterdir()) == [path.name]
+    with h5py.File(path, "r"):
         pass
     _assert_same_run(path, ref)
+
+
+@pytest.mark.parametrize("when", ["before closing", "while closing"])
+def test_a_writer_killed_after_its_last_record_then_resume_closes_the_file(tiny, tmp_path, when):
+    """Killed after its last record, before closing (the file left open beside its journal)
+    or while closing (a clean file beside its journal): the resume has nothing to run and
+    leaves the file as a clean close does, with nothing beside it, the same records."""
+    path = _killed_after_the_last_record(tiny.ref, tmp_path / "last.h5", when)
+    rc, out, err = _run(tiny.cfg, path, "--resume")
+    assert rc == 0, err
+    assert "run already complete" in out + err and "Traceback" not in err
+    _closed_alone(path, tiny.ref)
 
 
 @pytest.mark.parametrize("when", ["before closing", "while closing"])
@@ -289,20 +300,10 @@ def test_a_sweep_member_killed_after_its_last_record_is_settled_not_rerun(tiny, 
     clean close does: nothing beside it, the same records."""
     from cdsim.sweep import run_member
 
-    cfg, ref = tiny.cfg, tiny.ref
-    path = tmp_path / "member.h5"
-    shutil.copy2(ref, path)
-    proc = subprocess.run(
-        [sys.executable, "-c", _KILL_AFTER_THE_LAST_RECORD, str(path), when],
-        capture_output=True, text=True, timeout=TIMEOUT,
-    )  # fmt: skip
-    assert proc.returncode == -signal.SIGKILL, proc.stderr
-    res = run_member(str(cfg), str(path))
+    path = _killed_after_the_last_record(tiny.ref, tmp_path / "member.h5", when)
+    res = run_member(str(tiny.cfg), str(path))
     assert res["status"] == "complete" and res["noop"], res
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["member.h5"]
-    with h5py.File(path, "r"):
-        pass
-    _assert_same_run(path, ref)
+    _closed_alone(path, tiny.ref)
 
 
 def test_resume_of_a_complete_run_changes_nothing(tiny, tmp_path):
