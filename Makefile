@@ -98,7 +98,7 @@ front: $(STAMP)
 SCATTER_SWEEPS := scatter-pentagons scatter-pentagons-switches scatter-disks \
 	scatter-pentagons-more scatter-pentagons-recovery scatter-pentagons-recovery-more \
 	scatter-pentagons-rest scatter-pentagons-configs scatter-disks-configs \
-	scatter-pentagons-configs-more scatter-pentagons-solver scatter-pentagons-tight
+	scatter-pentagons-configs-more scatter-pentagons-solver scatter-pentagons-solver-more scatter-pentagons-tight
 SCATTER_S1 := runs/sweeps/scatter-pentagons+runs/sweeps/scatter-pentagons-more+runs/sweeps/scatter-pentagons-switches+runs/sweeps/scatter-pentagons-recovery+runs/sweeps/scatter-pentagons-recovery-more+runs/sweeps/scatter-pentagons-rest
 scatter: $(STAMP)
 	@mkdir -p runs/scatter
@@ -107,7 +107,7 @@ scatter: $(STAMP)
 		$(BIN)/cdsim run configs/sweeps/bases/$$s-compaction.yaml -o $$f $$r --quiet || exit 1; done
 	for s in $(SCATTER_SWEEPS); do $(BIN)/cdsim sweep configs/sweeps/$$s.yaml --workers 1 --analyze --eq-from 0.2 || exit 1; done
 	$(BIN)/python -m scripts.study.scatter $(SCATTER_S1) runs/sweeps/scatter-disks \
-		runs/sweeps/scatter-pentagons-configs+runs/sweeps/scatter-pentagons-configs-more+runs/sweeps/scatter-pentagons-solver+runs/sweeps/scatter-pentagons-tight \
+		runs/sweeps/scatter-pentagons-configs+runs/sweeps/scatter-pentagons-configs-more+runs/sweeps/scatter-pentagons-solver+runs/sweeps/scatter-pentagons-solver-more+runs/sweeps/scatter-pentagons-tight \
 		runs/sweeps/scatter-disks-configs --markdown \
 		--members-out docs/data/scatter/members.csv
 
