@@ -13,7 +13,7 @@ import numpy as np
 import yaml
 from specs import specs
 
-from cdsim.config import apply_overrides, key_parts, load_config, load_yaml
+from cdsim.config import apply_overrides, key_parts, list_index, load_config, load_yaml
 from cdsim.engine.model import WALL_FORCE, make_data, make_model
 from cdsim.engine.shapes import SHAPE_DISK, SHAPE_POLYGON
 from cdsim.run import run_config
@@ -90,16 +90,9 @@ def edited(data: Mapping, overrides: dict[str, Any]) -> dict:
         *path, last = key_parts(key)
         node: Any = out
         for part in path:
-            node = node[_item(node, part)]
-        del node[_item(node, last)]
+            node = node[list_index(node, part, key) if isinstance(node, list) else part]
+        del node[list_index(node, last, key) if isinstance(node, list) else last]
     return out
-
-
-def _item(node: Any, part: str | int) -> str | int:
-    """The key or index of ``part`` in ``node`` (a stage's name: its index in the list)."""
-    if isinstance(node, list) and isinstance(part, str):
-        return next(i for i, item in enumerate(node) if item.get("name") == part)
-    return part
 
 
 def run_scene(text: str, directory: Path, name: str = "tiny", out: Path | None = None) -> Path:

@@ -182,6 +182,7 @@ from .loader import (
 from .overrides import (
     apply_overrides,
     key_parts,
+    list_index,
     set_key,
     with_overrides,
 )
@@ -359,6 +360,7 @@ __all__ = [
     "apply_overrides",
     "config_hash",
     "key_parts",
+    "list_index",
     "load_config",
     "load_yaml",
     "parse_config",

@@ -50,15 +50,7 @@ def set_key(config: dict, key: str, value: Any) -> None:
         last = depth == len(parts) - 1
         where = ".".join(str(p) for p in parts[:depth]) or "the config"
         if isinstance(node, list):
-            if isinstance(part, str):
-                hits = [i for i, item in enumerate(node) if isinstance(item, Mapping)
-                        and item.get("name") == part]  # fmt: skip
-                if not hits:
-                    names = [str(item.get("name")) for item in node if isinstance(item, Mapping)]
-                    raise ValueError(f"{where} has no item named {part!r} ({', '.join(names)})")
-                part = hits[0]
-            if not -len(node) <= part < len(node):
-                raise ValueError(f"{where} has {len(node)} items, no index {part}")
+            part = list_index(node, part, where)
         elif isinstance(node, dict):
             if isinstance(part, int):
                 raise ValueError(f"{where} is a mapping, not a list: no index {part}")
@@ -70,6 +62,21 @@ def set_key(config: dict, key: str, value: Any) -> None:
             node[part] = value
         else:
             node = node[part]
+
+
+def list_index(node: list, part: str | int, where: str) -> int:
+    """The index in the config list ``node`` (at ``where``) of a key segment: an index, or
+    an item's name (a stage's). Raises ValueError naming what is missing."""
+    if isinstance(part, str):
+        hits = [i for i, item in enumerate(node) if isinstance(item, Mapping)
+                and item.get("name") == part]  # fmt: skip
+        if not hits:
+            names = [str(item.get("name")) for item in node if isinstance(item, Mapping)]
+            raise ValueError(f"{where} has no item named {part!r} ({', '.join(names)})")
+        part = hits[0]
+    if not -len(node) <= part < len(node):
+        raise ValueError(f"{where} has {len(node)} items, no index {part}")
+    return part
 
 
 def apply_overrides(data: Mapping, overrides: Mapping[str, Any]) -> dict:

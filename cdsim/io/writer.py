@@ -132,8 +132,9 @@ def _is_clean(src: Source) -> bool:
     return isinstance(src, H5Source) and src.f.mode == "r" and src.exact() and not src.f.swmr_mode
 
 
-def _resume_error(path: Path, exc: OSError) -> RunFileError | DiskFullError:
-    if is_space_error(exc):  # the file is as it was (a failed copy is removed)
+def _resume_error(path: Path, exc: Exception) -> RunFileError | DiskFullError:
+    """The error of a resume or settle that ``exc`` (OSError, KeyError, ValueError) stopped."""
+    if isinstance(exc, OSError) and is_space_error(exc):  # the file is as it was
         return DiskFullError(
             f"{path}: resuming failed for lack of room: {exc.strerror} (errno "
             f"{exc.errno}); the file keeps its complete records; "
@@ -282,12 +283,9 @@ class RunWriter:
                 w._start_session()  # its journal replaces a stale one
             else:
                 w._journal.unlink(missing_ok=True)  # stale: the file is clean
-        except OSError as exc:
+        except (OSError, KeyError, ValueError) as exc:
             w._unlock()
             raise _resume_error(path, exc) from exc
-        except (KeyError, ValueError) as exc:
-            w._unlock()
-            raise RunFileError(f"{path}: truncated or unreadable run file ({exc})") from exc
         except BaseException:
             w._unlock()
             raise
@@ -328,10 +326,8 @@ class RunWriter:
                 src.close()
             w._journal.unlink(missing_ok=True)  # stale now: the file is clean
             fsync_dir(path.parent)
-        except OSError as exc:
+        except (OSError, KeyError, ValueError) as exc:
             raise _resume_error(path, exc) from exc
-        except (KeyError, ValueError) as exc:
-            raise RunFileError(f"{path}: truncated or unreadable run file ({exc})") from exc
         finally:
             w._unlock()
         return rebuilt
