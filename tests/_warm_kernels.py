@@ -1,0 +1,84 @@
+"""Compile the engine's kernels into numba's cache before the suite's workers start.
+
+On a clean checkout numba's cache (cdsim's __pycache__ folders) is empty, and every
+process that meets a kernel first compiles it: the two pytest workers and each ``cdsim``
+subprocess a test starts before a cache entry exists, at the same time, for the same
+kernels (the one-part sweep alone takes about 20 s to compile). tests/conftest.py runs
+this script twice, in parallel, before the workers start: part ``one`` runs a pentagon and
+a disk config through both box stages (the one-part sweep, every collision kernel, the
+projection, the writer), part ``two`` the two-part sweeps (solver.threads: 2, on one
+thread and on two). Afterwards every process loads the kernels from the cache. What
+numba caches does not depend on which process compiled it (tests/test_determinism.py:
+a fresh compilation and a cached one give the same bits).
+
+    python tests/_warm_kernels.py one|two
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+sys.path.insert(1, str(Path(__file__).resolve().parent.parent))
+
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
+from scenes import BOX, DELETE, scene  # noqa: E402
+from specs import specs  # noqa: E402
+
+from cdsim.config import load_config  # noqa: E402
+from cdsim.engine import simulate  # noqa: E402
+from cdsim.engine.model import make_data, make_model  # noqa: E402
+from cdsim.run import run_config  # noqa: E402
+
+
+def part_one(directory: Path) -> None:
+    """A pentagon and a disk config, compaction then shear (one part)."""
+    short = {"stages.compaction.max_duration": 0.05, "stages.compaction.until": DELETE,
+             "stages.shear.until": {"eq": 0.0005}, "output.every": 10}  # fmt: skip
+    texts = {
+        "pentagons": scene(BOX, {**short, "sample.shape": "polygon", "sample.sides": 5}),
+        "disks": scene(BOX, short),
+    }
+    for name, text in texts.items():
+        path = directory / f"{name}.yaml"
+        path.write_text(text)
+        run_config(load_config(path), directory / f"{name}.h5", quiet=True)
+
+
+def part_two() -> None:
+    """The two-part sweep (solver.threads: 2) on one thread, then on two: 20 x 20 disks
+    on a square lattice, nearly touching, in a fixed box (enough points for two parts)."""
+    side, pitch = 20, 0.02
+    n = side * side
+    rng = np.random.default_rng(1)
+    gx, gy = np.meshgrid(np.arange(side), np.arange(side))
+    length = side * pitch
+    model = make_model(
+        shape=np.zeros(n), sides=np.zeros(n), diameter=pitch * rng.uniform(0.985, 1.0, n),
+        density=2600.0, wall_name=("bottom", "top", "left", "right"),
+        wall_normal=[[0, 1], [0, -1], [1, 0], [-1, 0]],
+        **specs(grain_grain=0.4, grain_wall=0.4, tolerance=1e-4, threads=2),
+    )  # fmt: skip
+    data = make_data(
+        model, x=(gx.ravel() + 0.5) * pitch, y=(gy.ravel() + 0.5) * pitch,
+        vx=rng.normal(size=n) * 0.05, vy=rng.normal(size=n) * 0.05,
+        wall_point=[[0, 0], [0, length], [0, 0], [length, 0]],
+    )  # fmt: skip
+    for threads in sorted({1, min(2, numba.config.NUMBA_NUM_THREADS)}):
+        numba.set_num_threads(threads)
+        for _ in range(3):
+            simulate.step(model, data)
+
+
+if __name__ == "__main__":
+    part = sys.argv[1] if len(sys.argv) > 1 else ""
+    if part == "one":
+        with tempfile.TemporaryDirectory() as d:
+            part_one(Path(d))
+    elif part == "two":
+        part_two()
+    else:
+        sys.exit(f"usage: python {Path(__file__).name} one|two (got {part!r})")
