@@ -11,8 +11,14 @@ reference, e.g. a tight solve), the mean and rms over the steps of the differenc
 q/p and forces, and how far the grains have moved apart at the end (rms over grains, in mean
 diameters).
 
+A setting may end in ``^A`` (e.g. ``configs^0.5``): its warm start extrapolated from the last
+two steps, r0 = r_n + A (r_n - r_{n-1}) at every point matched in both (by contact key, as the
+engine matches one step), then projected on the point's Coulomb cone (r_n >= 0,
+|r_t| <= mu r_n); a point matched in one step only keeps the engine's warm start
+(:func:`extrapolated_warm_start`).
+
     python -m scripts.bench.horizon CONFIG RUN.h5 --record -3 --steps 200 \\
-        --settings nncg+1.3@1e-7 configs nlgs@1e-4
+        --settings nncg+1.3@1e-7 configs nlgs@1e-4 configs^0.5
 """
 
 from __future__ import annotations
@@ -25,20 +31,67 @@ import time
 import numpy as np
 
 from cdsim.config import load_config
-from cdsim.engine import simulate
+from cdsim.engine import simulate, solver
 from cdsim.protocol.stages import set_box_forces
 from scripts.bench.methods import setting_model, walls_q_over_p
 from scripts.lab.export_problem import add_record_arguments, record_config, record_step
 
 
-def stretch(model, data, steps: int, sigma0: float) -> dict:
-    """Per-step wall forces, q/p, sweeps and seconds over `steps` steps from data (copied)."""
+def _matched(new_key, rank, key, rn, rt):  # noqa: ANN001, ANN202
+    """(rn, rt, hit) of the points new_key (sweep order) among the stored (key, rn, rt)."""
+    n = new_key.size
+    prev = np.argsort(key, kind="stable")
+    out_n, out_t, hit, one = np.empty(n), np.empty(n), np.empty(n), np.ones(prev.size)
+    solver.warm_start(new_key, n, rank, key[prev], rn[prev], rt[prev], out_n, out_t)
+    solver.warm_start(new_key, n, rank, key[prev], one, one, hit, np.empty(n))
+    return out_n, out_t, hit > 0.5
+
+
+def extrapolated_warm_start(model, d, before, alpha: float) -> None:  # noqa: ANN001
+    """simulate.warm_start, then r0 = r_n + alpha (r_n - r_{n-1}) where both steps have the
+    point (before: the stored (key, rn, rt) of step n-1), on the Coulomb cone."""
+    simulate.warm_start(model, d)
+    if before is None or alpha == 0.0:
+        return
+    w = d.work.solver
+    nc = d.contacts.count
+    new_key = w.key[w.order[:nc]]
+    rank = np.argsort(new_key, kind="stable")
+    n1, t1, h1 = _matched(new_key, rank, d.contact_key, d.contact_rn, d.contact_rt)
+    n2, t2, h2 = _matched(new_key, rank, *before)
+    both = h1 & h2
+    rn = np.maximum(np.where(both, n1 + alpha * (n1 - n2), w.rn[:nc]), 0.0)
+    lim = w.mu[:nc] * rn
+    w.rt[:nc] = np.clip(np.where(both, t1 + alpha * (t1 - t2), w.rt[:nc]), -lim, lim)
+    w.rn[:nc] = rn
+
+
+def _step(model, d, before, alpha: float) -> tuple:  # noqa: ANN001
+    """simulate.step with extrapolated_warm_start; returns this step's (key, rn, rt) before."""
+    stored = (d.contact_key.copy(), d.contact_rn.copy(), d.contact_rt.copy())
+    for stage in simulate.STAGES:
+        if stage == "warm_start":
+            extrapolated_warm_start(model, d, before, alpha)
+        else:
+            getattr(simulate, stage)(model, d)
+    d.time += model.dt
+    d.step += 1
+    return stored
+
+
+def stretch(model, data, steps: int, sigma0: float, alpha: float = 0.0) -> dict:
+    """Per-step wall forces, q/p, sweeps and seconds over `steps` steps from data (copied);
+    alpha > 0: the warm start extrapolated (:func:`extrapolated_warm_start`)."""
     d = copy.deepcopy(data)
     out = {"f": [], "qp": [], "sweeps": [], "sec": []}
+    before = None
     for _ in range(steps):
         set_box_forces(model, d, sigma0)
         t0 = time.perf_counter()
-        simulate.step(model, d)
+        if alpha:
+            before = _step(model, d, before, alpha)
+        else:
+            simulate.step(model, d)
         out["sec"].append(time.perf_counter() - t0)
         out["f"].append(d.wall_reaction.copy())
         out["qp"].append(walls_q_over_p(d))
@@ -64,22 +117,27 @@ def main() -> None:
     d_mean = float(2.0 * model.body_radius.mean())
     caps = {s: a.reference_cap if k == 0 else a.cap for k, s in enumerate(a.settings)}
     config = record_config(a.config)
-    runs = {s: stretch(setting_model(config, model, s, caps[s]), data, a.steps, sigma0)
-            for s in a.settings}  # fmt: skip
+    runs = {}
+    for s in a.settings:
+        name, _, alpha = s.partition("^")
+        m = setting_model(config, model, name, caps[s])
+        runs[s] = stretch(m, data, a.steps, sigma0, float(alpha or 0.0))
     ref = runs[a.settings[0]]
     print(f"record {a.record} (step {info.get('step')}): {a.steps} steps; reference "
           f"{a.settings[0]}")  # fmt: skip
-    print("| setting | sweeps/step | ms/step | mean q/p | mean q/p - ref | rms q/p - ref | "
-          "rms wall force - ref (/ ref) | grains apart at the end (rms, <d>) |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|")
+    print("| setting | sweeps/step | at the cap | ms/step | mean q/p | mean q/p - ref | "
+          "rms q/p - ref | rms wall force - ref (/ ref) | "
+          "grains apart at the end (rms, <d>) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|")
     fscale = np.sqrt(np.mean(np.sum(ref["f"] ** 2, axis=(1, 2))))
     for s, r in runs.items():
         dq = r["qp"] - ref["qp"]
         df = np.sqrt(np.mean(np.sum((r["f"] - ref["f"]) ** 2, axis=(1, 2)))) / fscale
         apart = np.sqrt(np.mean(np.sum((r["x"] - ref["x"]) ** 2, axis=1))) / d_mean
-        print(f"| {s} | {r['sweeps'].mean():.0f} | {1e3 * r['sec'].mean():.1f} | "
-              f"{r['qp'].mean():.4f} | {dq.mean():+.4f} | {np.sqrt(np.mean(dq**2)):.4f} | "
-              f"{df:.3f} | {apart:.2e} |")  # fmt: skip
+        capped = float(np.mean(r["sweeps"] >= caps[s]))
+        print(f"| {s} | {r['sweeps'].mean():.0f} | {100 * capped:.0f} % | "
+              f"{1e3 * r['sec'].mean():.1f} | {r['qp'].mean():.4f} | {dq.mean():+.4f} | "
+              f"{np.sqrt(np.mean(dq**2)):.4f} | {df:.3f} | {apart:.2e} |")  # fmt: skip
 
 
 if __name__ == "__main__":
