@@ -3,7 +3,8 @@
 On a clean checkout numba's cache (cdsim's __pycache__ folders) is empty, and every
 process that meets a kernel first compiles it: the two pytest workers and each ``cdsim``
 subprocess a test starts before a cache entry exists, at the same time, for the same
-kernels (the one-part sweep alone takes about 20 s to compile). tests/conftest.py runs
+kernels (BENCHMARKS.md, "The test suite", measures what that costs; CDSIM_TEST_NO_WARMUP=1
+skips the warm-up). tests/conftest.py runs
 this script twice, in parallel, before the workers start: part ``one`` runs a pentagon and
 a disk config through both box stages (the one-part sweep, every collision kernel, the
 projection, the writer), part ``two`` the two-part sweeps (solver.threads: 2, on one
