@@ -25,13 +25,10 @@ sys.path.insert(0, str(Path(__file__).parent))
 sys.path.insert(1, str(Path(__file__).resolve().parent.parent))
 
 import numba  # noqa: E402
-import numpy as np  # noqa: E402
-from scenes import BOX, DELETE, scene  # noqa: E402
-from specs import specs  # noqa: E402
+from scenes import BOX, DELETE, dense_disk_box, scene  # noqa: E402
 
 from cdsim.config import load_config  # noqa: E402
 from cdsim.engine import simulate  # noqa: E402
-from cdsim.engine.model import make_data, make_model  # noqa: E402
 from cdsim.run import run_config  # noqa: E402
 
 
@@ -50,24 +47,9 @@ def part_one(directory: Path) -> None:
 
 
 def part_two() -> None:
-    """The two-part sweep (solver.threads: 2) on one thread, then on two: 20 x 20 disks
-    on a square lattice, nearly touching, in a fixed box (enough points for two parts)."""
-    side, pitch = 20, 0.02
-    n = side * side
-    rng = np.random.default_rng(1)
-    gx, gy = np.meshgrid(np.arange(side), np.arange(side))
-    length = side * pitch
-    model = make_model(
-        shape=np.zeros(n), sides=np.zeros(n), diameter=pitch * rng.uniform(0.985, 1.0, n),
-        density=2600.0, wall_name=("bottom", "top", "left", "right"),
-        wall_normal=[[0, 1], [0, -1], [1, 0], [-1, 0]],
-        **specs(grain_grain=0.4, grain_wall=0.4, tolerance=1e-4, threads=2),
-    )  # fmt: skip
-    data = make_data(
-        model, x=(gx.ravel() + 0.5) * pitch, y=(gy.ravel() + 0.5) * pitch,
-        vx=rng.normal(size=n) * 0.05, vy=rng.normal(size=n) * 0.05,
-        wall_point=[[0, 0], [0, length], [0, 0], [length, 0]],
-    )  # fmt: skip
+    """The two-part sweep (solver.threads: 2) on one thread, then on two
+    (:func:`scenes.dense_disk_box`: enough points for two parts)."""
+    model, data = dense_disk_box(side=20)
     for threads in sorted({1, min(2, numba.config.NUMBA_NUM_THREADS)}):
         numba.set_num_threads(threads)
         for _ in range(3):

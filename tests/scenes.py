@@ -16,6 +16,7 @@ from specs import specs
 from cdsim.config import apply_overrides, key_parts, list_index, load_config, load_yaml
 from cdsim.engine.model import WALL_FORCE, make_data, make_model
 from cdsim.engine.shapes import SHAPE_DISK, SHAPE_POLYGON
+from cdsim.engine.simulate import step
 from cdsim.run import run_config
 from scripts.stress.scenes import square_lattice
 
@@ -153,6 +154,39 @@ def disk_box(n=200, seed=0, mu=0.4, dt=1e-3, speed=0.5, ratio=2.0, tol=1e-5, box
     v = rng.normal(size=(n, 2)) * speed
     data = make_data(model, x=x, y=y, vx=v[:, 0], vy=v[:, 1], omega=rng.normal(size=n) * 5,
                      wall_point=points)  # fmt: skip
+    return model, data
+
+
+def dense_disk_box(side=30, seed=4, top_force=0.0):
+    """side x side disks on a square lattice, nearly touching, in a box, with random velocities.
+
+    top_force > 0: the top and right walls are driven by that force (N) instead of fixed
+    (the right one then touches both parts, the top one part 1 only).
+    """
+    rng = np.random.default_rng(seed)
+    n = side * side
+    pitch = 0.02
+    gx, gy = np.meshgrid(np.arange(side), np.arange(side))
+    length = side * pitch
+    model = make_model(
+        shape=np.zeros(n),
+        sides=np.zeros(n),
+        diameter=pitch * rng.uniform(0.985, 1.0, n),
+        density=2600.0,
+        wall_name=("bottom", "top", "left", "right"),
+        wall_normal=[[0, 1], [0, -1], [1, 0], [-1, 0]],
+        wall_mode=[0, WALL_FORCE if top_force else 0, 0, WALL_FORCE if top_force else 0],
+        wall_mass=[0, 5.0, 0, 5.0],
+        **specs(grain_grain=0.4, grain_wall=0.4, tolerance=1e-6, threads=2),
+    )
+    data = make_data(
+        model, x=(gx.ravel() + 0.5) * pitch, y=(gy.ravel() + 0.5) * pitch,
+        vx=rng.normal(size=n) * 0.05, vy=rng.normal(size=n) * 0.05,
+        wall_point=[[0, 0], [0, length], [0, 0], [length, 0]],
+        wall_force=[0, top_force, 0, top_force],
+    )  # fmt: skip
+    for _ in range(5):
+        step(model, data)
     return model, data
 
 

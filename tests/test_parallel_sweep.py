@@ -8,45 +8,10 @@ import dataclasses
 import numba
 import numpy as np
 import pytest
-from scenes import disk_box
-from specs import specs
+from scenes import dense_disk_box, disk_box
 
 from cdsim.engine import simulate, solver, sync
-from cdsim.engine.model import WALL_FORCE, make_data, make_model
 from cdsim.engine.simulate import PARALLEL_MIN_POINTS, step
-
-
-def _dense_box(side=30, seed=4, top_force=0.0):
-    """side x side disks on a square lattice, nearly touching, in a box, with random velocities.
-
-    top_force > 0: the top and right walls are driven by that force (N) instead of fixed
-    (the right one then touches both parts, the top one part 1 only).
-    """
-    rng = np.random.default_rng(seed)
-    n = side * side
-    pitch = 0.02
-    gx, gy = np.meshgrid(np.arange(side), np.arange(side))
-    length = side * pitch
-    model = make_model(
-        shape=np.zeros(n),
-        sides=np.zeros(n),
-        diameter=pitch * rng.uniform(0.985, 1.0, n),
-        density=2600.0,
-        wall_name=("bottom", "top", "left", "right"),
-        wall_normal=[[0, 1], [0, -1], [1, 0], [-1, 0]],
-        wall_mode=[0, WALL_FORCE if top_force else 0, 0, WALL_FORCE if top_force else 0],
-        wall_mass=[0, 5.0, 0, 5.0],
-        **specs(grain_grain=0.4, grain_wall=0.4, tolerance=1e-6, threads=2),
-    )
-    data = make_data(
-        model, x=(gx.ravel() + 0.5) * pitch, y=(gy.ravel() + 0.5) * pitch,
-        vx=rng.normal(size=n) * 0.05, vy=rng.normal(size=n) * 0.05,
-        wall_point=[[0, 0], [0, length], [0, 0], [length, 0]],
-        wall_force=[0, top_force, 0, top_force],
-    )  # fmt: skip
-    for _ in range(5):
-        step(model, data)
-    return model, data
 
 
 def _prepared(model, data):
@@ -59,7 +24,7 @@ def _prepared(model, data):
 
 
 def test_parts_share_no_body_and_every_point_is_swept_once():
-    model, data = _dense_box()
+    model, data = dense_disk_box()
     d = _prepared(model, data)
     w = d.work.solver
     nc = d.contacts.count
@@ -90,7 +55,7 @@ def test_parts_share_no_body_and_every_point_is_swept_once():
 
 
 def test_force_driven_wall_points_are_swept_serially():
-    model, data = _dense_box(top_force=100.0)
+    model, data = dense_disk_box(top_force=100.0)
     d = _prepared(model, data)
     w, b, nc = d.work.solver, d.work.solver.bounds, d.contacts.count
     moving = model.wall_inv_mass[-1 - w.j[:nc][w.j[:nc] < 0]] > 0.0
@@ -119,7 +84,7 @@ def _kernel_args(model, d):
 @pytest.mark.skipif(not sync.SUPPORTED, reason="the threaded sweep needs x86-64 Linux")
 @pytest.mark.parametrize(("coupled", "norm"), [(False, 0), (True, 0), (False, 1)])
 def test_threaded_kernel_gives_the_serial_numbers(coupled, norm):
-    model, data = _dense_box()
+    model, data = dense_disk_box()
     d = _prepared(model, data)
     a = _kernel_args(model, d)
     b = _kernel_args(model, d)
@@ -135,7 +100,7 @@ def test_threaded_kernel_gives_the_serial_numbers(coupled, norm):
 
 @pytest.mark.skipif(not sync.SUPPORTED, reason="the threaded sweep needs x86-64 Linux")
 def test_threaded_kernel_with_one_thread_falls_back_to_the_same_numbers():
-    model, data = _dense_box()
+    model, data = dense_disk_box()
     d = _prepared(model, data)
     a = _kernel_args(model, d)
     b = _kernel_args(model, d)
@@ -155,7 +120,7 @@ def test_two_part_runs_give_the_same_trajectory_on_one_core_or_two():
     runs = []
     before = numba.get_num_threads()
     for cores in (1, 2):
-        model, data = _dense_box(top_force=100.0)
+        model, data = dense_disk_box(top_force=100.0)
         numba.set_num_threads(min(cores, before))
         used = False
         try:
@@ -172,7 +137,7 @@ def test_two_part_runs_give_the_same_trajectory_on_one_core_or_two():
 
 
 def test_one_thread_sweeps_one_part():
-    model, data = _dense_box(top_force=100.0)
+    model, data = dense_disk_box(top_force=100.0)
     one = dataclasses.replace(model, threads=1)
     d = _prepared(one, data)
     b = d.work.solver.bounds
@@ -207,7 +172,7 @@ def test_small_scenes_are_not_split():
 def test_residual_is_the_documented_norm(norm, threads):
     """quad: sqrt(sum|W dr|^2 / sum|W r|^2); max: max|W dr| / mean|W r| over the last sweep,
     for the one-part kernel (threads 1) and the two-part one (threads 2)."""
-    model, data = _dense_box(top_force=100.0)
+    model, data = dense_disk_box(top_force=100.0)
     m = dataclasses.replace(model, threads=threads)
     d = _prepared(m, data)
     w = d.work.solver

@@ -15,7 +15,7 @@ A setting may end in ``^A`` (e.g. ``configs^0.5``): its warm start extrapolated 
 two steps, r0 = r_n + A (r_n - r_{n-1}) at every point matched in both (by contact key, as the
 engine matches one step), then projected on the point's Coulomb cone (r_n >= 0,
 |r_t| <= mu r_n); a point matched in one step only keeps the engine's warm start
-(:func:`extrapolated_warm_start`).
+(:func:`extrapolate_impulses`).
 
     python -m scripts.bench.horizon CONFIG RUN.h5 --record -3 --steps 200 \\
         --settings nncg+1.3@1e-7 configs nlgs@1e-4 configs^0.5
@@ -37,51 +37,34 @@ from scripts.bench.methods import setting_model, walls_q_over_p
 from scripts.lab.export_problem import add_record_arguments, record_config, record_step
 
 
-def _matched(new_key, rank, key, rn, rt):  # noqa: ANN001, ANN202
-    """(rn, rt, hit) of the points new_key (sweep order) among the stored (key, rn, rt)."""
-    n = new_key.size
-    prev = np.argsort(key, kind="stable")
-    out_n, out_t, hit, one = np.empty(n), np.empty(n), np.empty(n), np.ones(prev.size)
-    solver.warm_start(new_key, n, rank, key[prev], rn[prev], rt[prev], out_n, out_t)
-    solver.warm_start(new_key, n, rank, key[prev], one, one, hit, np.empty(n))
-    return out_n, out_t, hit > 0.5
-
-
-def extrapolated_warm_start(model, d, before, alpha: float) -> None:  # noqa: ANN001
-    """simulate.warm_start, then r0 = r_n + alpha (r_n - r_{n-1}) where both steps have the
-    point (before: the stored (key, rn, rt) of step n-1), on the Coulomb cone."""
-    simulate.warm_start(model, d)
-    if before is None or alpha == 0.0:
-        return
-    w = d.work.solver
-    nc = d.contacts.count
-    new_key = w.key[w.order[:nc]]
-    rank = np.argsort(new_key, kind="stable")
-    n1, t1, h1 = _matched(new_key, rank, d.contact_key, d.contact_rn, d.contact_rt)
-    n2, t2, h2 = _matched(new_key, rank, *before)
-    both = h1 & h2
-    rn = np.maximum(np.where(both, n1 + alpha * (n1 - n2), w.rn[:nc]), 0.0)
-    lim = w.mu[:nc] * rn
-    w.rt[:nc] = np.clip(np.where(both, t1 + alpha * (t1 - t2), w.rt[:nc]), -lim, lim)
-    w.rn[:nc] = rn
-
-
-def _step(model, d, before, alpha: float) -> tuple:  # noqa: ANN001
-    """simulate.step with extrapolated_warm_start; returns this step's (key, rn, rt) before."""
-    stored = (d.contact_key.copy(), d.contact_rn.copy(), d.contact_rt.copy())
-    for stage in simulate.STAGES:
-        if stage == "warm_start":
-            extrapolated_warm_start(model, d, before, alpha)
-        else:
-            getattr(simulate, stage)(model, d)
-    d.time += model.dt
-    d.step += 1
+def extrapolate_impulses(model, d, before, alpha: float) -> tuple:  # noqa: ANN001
+    """Step n's stored impulses (the next warm start's source) moved to r_n + alpha (r_n -
+    r_{n-1}) where step n-1 (before: its (key, rn, rt)) has the point, on the point's Coulomb
+    cone (r_n >= 0, |r_t| <= mu r_n); the engine's warm start then matches them as it matches
+    any step's. Returns step n's own (key, rn, rt), the next call's before."""
+    key, rn, rt = d.contact_key, d.contact_rn, d.contact_rt
+    stored = (key.copy(), rn.copy(), rt.copy())
+    if before is None:
+        return stored
+    n = key.size
+    assert d.contacts.count == n, "the stored impulses are not the contacts' of the last step"
+    rank = np.argsort(key, kind="stable")
+    old = np.argsort(before[0], kind="stable")
+    old_key = before[0][old]
+    rn1, rt1, hit, ones = np.empty(n), np.empty(n), np.empty(n), np.ones(old.size)
+    solver.warm_start(key, n, rank, old_key, before[1][old], before[2][old], rn1, rt1)
+    solver.warm_start(key, n, rank, old_key, ones, ones, hit, np.empty(n))  # 1 where matched
+    both = hit > 0.5
+    mu = np.where(d.contacts.j[:n] < 0, model.friction_grain_wall, model.friction_grain_grain)
+    e_n = np.maximum(np.where(both, rn + alpha * (rn - rn1), rn), 0.0)
+    d.contact_rt = np.clip(np.where(both, rt + alpha * (rt - rt1), rt), -mu * e_n, mu * e_n)
+    d.contact_rn = e_n
     return stored
 
 
 def stretch(model, data, steps: int, sigma0: float, alpha: float = 0.0) -> dict:
     """Per-step wall forces, q/p, sweeps and seconds over `steps` steps from data (copied);
-    alpha > 0: the warm start extrapolated (:func:`extrapolated_warm_start`)."""
+    alpha > 0: the warm start extrapolated (:func:`extrapolate_impulses`)."""
     d = copy.deepcopy(data)
     out = {"f": [], "qp": [], "sweeps": [], "sec": []}
     before = None
@@ -89,9 +72,8 @@ def stretch(model, data, steps: int, sigma0: float, alpha: float = 0.0) -> dict:
         set_box_forces(model, d, sigma0)
         t0 = time.perf_counter()
         if alpha:
-            before = _step(model, d, before, alpha)
-        else:
-            simulate.step(model, d)
+            before = extrapolate_impulses(model, d, before, alpha)
+        simulate.step(model, d)
         out["sec"].append(time.perf_counter() - t0)
         out["f"].append(d.wall_reaction.copy())
         out["qp"].append(walls_q_over_p(d))
