@@ -47,13 +47,15 @@ def part_one(directory: Path) -> None:
 
 
 def part_two() -> None:
-    """The two-part sweep (solver.threads: 2) on one thread, then on two
-    (:func:`scenes.dense_disk_box`: enough points for two parts)."""
-    model, data = dense_disk_box(side=20)
-    for threads in sorted({1, min(2, numba.config.NUMBA_NUM_THREADS)}):
-        numba.set_num_threads(threads)
-        for _ in range(3):
-            simulate.step(model, data)
+    """The two-part sweep (solver.threads: 2) on one thread (solver.nlgs), then on two
+    (solver.nlgs_threads), in :func:`scenes.dense_disk_box` (enough points for two parts).
+    In this order the second reuses what the first compiled: the other order took about
+    twice as long (``python tests/_warm_kernels.py two`` from an empty cache)."""
+    numba.set_num_threads(1)
+    model, data = dense_disk_box(side=20)  # its first steps on one thread
+    numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+    for _ in range(3):
+        simulate.step(model, data)
 
 
 if __name__ == "__main__":
