@@ -1,5 +1,5 @@
-# A full-size S1 shear state for the solver's benchmarks (scripts/bench_fullsize.py,
-# scripts/bench_methods.py, scripts/export_problem.py + scripts/solver_profile.py): the
+# A full-size S1 shear state for the solver's benchmarks (scripts/bench/fullsize.py,
+# scripts/bench/methods.py, scripts/lab/export_problem.py + scripts/lab/profiles.py): the
 # compaction of configs/pentagons.yaml (14400 pentagons) at the screening tolerance 1.666e-4
 # (at the configs' 5e-5 it needs about 800 sweeps a step and hours), then its shear at the same
 # tolerance to eq 0.01, one record every 500 steps.

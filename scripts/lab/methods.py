@@ -185,6 +185,7 @@ class Problem:
         self.nx = np.asarray(p.nx, float)
         self.ny = np.asarray(p.ny, float)
         self.H = sp.csr_matrix(p.H)
+        self.inv_mass = getattr(p, "inv_mass", None)  # (n_dof,) diagonal of M^-1
 
     def residual_at(self, r: np.ndarray, u: np.ndarray) -> float:
         """The natural-map residual of r whose velocities u~ = W r + q are given."""
