@@ -65,43 +65,59 @@ def statuses(r: np.ndarray, mu: np.ndarray, slide_tol: float = 1e-9) -> np.ndarr
 
 
 def solution_set(p, r: np.ndarray):
-    """(A_eq, b_eq, A_ub, b_ub, bounds) of the impulses with r's velocities and statuses."""
+    """The impulses with r's velocities and statuses, as a linear program in reduced
+    variables y, r' = T y: a sticking point with friction keeps (r_n, r_t) with
+    |r_t| <= mu r_n, a frictionless one r_n, a sliding one r_n (r'_t = s mu r'_n, s the
+    sign of r's r_t), an open one nothing (r' = 0). Returns (T, A_eq, b_eq, A_ub, b_ub,
+    bounds, statuses) with A_eq = H T without its empty rows and b_eq = H r there (r put
+    exactly on its statuses first, so that r itself is in the set)."""
     n = p.n_c
     mu = p.mu
     st = statuses(r, mu)
-    r = r.copy()  # exactly on its statuses, so that r itself is in the set
+    r = r.copy()
     k = np.flatnonzero(st == 2)
     r[2 * k + 1] = np.sign(r[2 * k + 1]) * mu[k] * r[2 * k]
-    H = sp.csr_matrix(p.H)
-    eq_rows, ub_rows = [H], []
-    b_eq = [H @ r]
-    k_slide = np.flatnonzero(st == 2)
-    if k_slide.size:
-        s = np.sign(r[2 * k_slide + 1])
-        rows = np.repeat(np.arange(k_slide.size), 2)
-        cols = np.column_stack([2 * k_slide, 2 * k_slide + 1]).ravel()
-        vals = np.column_stack([-s * mu[k_slide], np.ones(k_slide.size)]).ravel()
-        eq_rows.append(sp.csr_matrix((vals, (rows, cols)), shape=(k_slide.size, 2 * n)))
-        b_eq.append(np.zeros(k_slide.size))
-    k_free = np.flatnonzero((st == 1) & (mu == 0.0))  # frictionless: r_t = 0
+    k = np.flatnonzero(st == 0)  # an open point: r = 0 (a solve may leave r_n a little below)
+    r[2 * k] = r[2 * k + 1] = 0.0
+    k = np.flatnonzero((st == 1) & (mu == 0.0))  # frictionless: r_t = 0
+    r[2 * k + 1] = 0.0
+    rows, cols, vals, lo, hi = [], [], [], [], []
+    m = 0
+    for k in range(n):
+        if st[k] == 0:
+            continue
+        rows.append(2 * k), cols.append(m), lo.append(0.0), hi.append(np.inf)
+        if st[k] == 2:
+            vals.append(1.0)
+            rows.append(2 * k + 1), cols.append(m), vals.append(np.sign(r[2 * k + 1]) * mu[k])
+            m += 1
+        elif mu[k] == 0.0:
+            vals.append(1.0)
+            m += 1
+        else:
+            vals.append(1.0)
+            rows.append(2 * k + 1), cols.append(m + 1), vals.append(1.0)
+            lo.append(-np.inf), hi.append(np.inf)
+            m += 2
+    T = sp.csr_matrix((vals, (rows, cols)), shape=(2 * n, m))
+    HT = (sp.csr_matrix(p.H) @ T).tocsr()
+    keep = np.diff(HT.indptr) > 0
+    A_eq = HT[keep]
+    b_eq = (sp.csr_matrix(p.H) @ r)[keep]
+    # |r_t| <= mu r_n at the sticking points with friction: r_t - mu r_n <= 0, -r_t - mu r_n <= 0
     k_stick = np.flatnonzero((st == 1) & (mu > 0.0))
+    A_ub = b_ub = None
     if k_stick.size:
-        m = k_stick.size
-        rows = np.repeat(np.arange(2 * m), 2)
-        cols = np.concatenate([np.column_stack([2 * k_stick, 2 * k_stick + 1]).ravel()] * 2)
-        vals = np.concatenate([np.column_stack([-mu[k_stick], np.ones(m)]).ravel(),
-                               np.column_stack([-mu[k_stick], -np.ones(m)]).ravel()])  # fmt: skip
-        ub_rows.append(sp.csr_matrix((vals, (rows, cols)), shape=(2 * m, 2 * n)))
-    lo = np.zeros(2 * n)
-    hi = np.full(2 * n, np.inf)
-    lo[1::2] = -np.inf
-    open_ = np.flatnonzero(st == 0)
-    hi[2 * open_] = 0.0
-    lo[2 * open_ + 1] = hi[2 * open_ + 1] = 0.0
-    lo[2 * k_free + 1] = hi[2 * k_free + 1] = 0.0
-    A_ub = sp.vstack(ub_rows).tocsr() if ub_rows else None
-    b_ub = np.zeros(A_ub.shape[0]) if ub_rows else None
-    return sp.vstack(eq_rows).tocsr(), np.concatenate(b_eq), A_ub, b_ub, list(zip(lo, hi)), st
+        y_n = np.asarray(T[2 * k_stick].argmax(axis=1)).ravel()
+        y_t = y_n + 1
+        c = k_stick.size
+        rr = np.repeat(np.arange(2 * c), 2)
+        cc = np.concatenate([np.column_stack([y_n, y_t]).ravel()] * 2)
+        vv = np.concatenate([np.column_stack([-mu[k_stick], np.ones(c)]).ravel(),
+                             np.column_stack([-mu[k_stick], -np.ones(c)]).ravel()])  # fmt: skip
+        A_ub = sp.csr_matrix((vv, (rr, cc)), shape=(2 * c, m))
+        b_ub = np.zeros(2 * c)
+    return T, A_eq, b_eq, A_ub, b_ub, list(zip(lo, hi)), st
 
 
 def stress_range(p, r: np.ndarray) -> dict:
@@ -112,14 +128,14 @@ def stress_range(p, r: np.ndarray) -> dict:
     a_xx, a_yy = stress_rows(p)
     scale = float(np.max(r[0::2]))  # impulses in units of the largest, for the LP's tolerances
     r = r / scale
-    A_eq, b_eq, A_ub, b_ub, bounds, st = solution_set(p, r)
+    T, A_eq, b_eq, A_ub, b_ub, bounds, st = solution_set(p, r)
     out = {"sxx": scale * float(a_xx @ r), "syy": scale * float(a_yy @ r),
            "open": int((st == 0).sum()), "stick": int((st == 1).sum()),
            "slide": int((st == 2).sum()),
            "unknowns": int(2 * ((st == 1) & (p.mu > 0)).sum() + ((st == 1) & (p.mu == 0)).sum()
                            + (st == 2).sum()), "dofs": int(p.H.shape[0])}  # fmt: skip
     for name, a in (("sxx", a_xx), ("syy", a_yy)):
-        for sense, c in (("min", a), ("max", -a)):
+        for sense, c in (("min", T.T @ a), ("max", -(T.T @ a))):
             for method in ("highs-ds", "highs-ipm"):  # the simplex first, HiGHS's IPM
                 res = linprog(c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds,
                               method=method)  # fmt: skip  # if it stalls on the scaling
@@ -132,9 +148,10 @@ def stress_range(p, r: np.ndarray) -> dict:
                 continue
             if res.status != 0:
                 raise RuntimeError(f"{name} {sense}: linprog status {res.status}: {res.message}")
-            out[f"{name}_{sense}"] = scale * float(a @ res.x)
+            x = T @ res.x
+            out[f"{name}_{sense}"] = scale * float(a @ x)
             if name == "syy":
-                sxx = scale * float(a_xx @ res.x)
+                sxx = scale * float(a_xx @ x)
                 syy = out[f"syy_{sense}"]
                 total = syy + sxx
                 out[f"qp_at_syy_{sense}"] = abs(syy - sxx) / total if total > 0 else np.nan
@@ -156,11 +173,11 @@ def main() -> None:
     ap.add_argument("--ref-work", type=float, default=20000)
     a = ap.parse_args()
     print(
-        "| problem | points | open / stick / slide | unknowns / dofs | reference residual "
-        "| sigma_xx range / p | sigma_yy range / p | q/p: reference [min, max] | engine "
-        "| warm start |"
+        "| problem | points | open / stick / slide | unknowns / dofs "
+        "| open points' u~_n, 10-90 % (m/s) | reference residual | sigma_xx range / p "
+        "| sigma_yy range / p | q/p: reference [min, max] | engine | warm start |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for path in a.problems:
         p, engine, _ = read_problem(path)
         P = lm.Problem(p)
@@ -168,8 +185,10 @@ def main() -> None:
         out = stress_range(p, r_ref)
         pr = 0.5 * (out["sxx"] + out["syy"])
         qp_ref = p.wall_q_over_p(r_ref)
+        un = (P.W @ r_ref + P.q)[0::2][statuses(r_ref, p.mu) == 0]
+        u10, u90 = np.quantile(un, [0.1, 0.9]) if un.size else (np.nan, np.nan)
         print(f"| {Path(path).stem} | {p.n_c} | {out['open']} / {out['stick']} / {out['slide']} "
-              f"| {out['unknowns']} / {out['dofs']} "
+              f"| {out['unknowns']} / {out['dofs']} | {u10:.2g}-{u90:.2g} "
               f"| {P.residual(r_ref):.1e} | {(out['sxx_max'] - out['sxx_min']) / pr:.2e} "
               f"| {(out['syy_max'] - out['syy_min']) / pr:.3f} | {qp_ref:.4f} "
               f"[{out['qp_at_syy_min']:.4f}, {out['qp_at_syy_max']:.4f}] "
