@@ -26,12 +26,14 @@ sample:
     - {diameter: 0.05, fraction: 0.16}
   aspect_ratio: 2.0
   wall_mass: auto
-# Solver: dt 1e-3 and NLGS tolerance 5e-5, the cheapest settings within the accuracy rule for
-# both shapes (BENCHMARKS.md, "Run time against error by ensembles"; 1.666e-4 lowers S1's
-# residual q/p by 0.020 and its fabric anisotropy by 0.028); at the 2000-sweep cap 14-21 %
-# (S1) and 25-26 % (S2) of the shear's steps stop unconverged (BENCHMARKS.md, "Small
-# variants"), and the run says so.
-solver: {dt: 1.0e-3, tolerance: 5.0e-5, max_iterations: 2000, theta: 0.5, gap_recovery_time: 0.05, gap_recovery_slop: 1.0e-4}
+# Solver: dt 1e-3 and NLGS tolerance 1.666e-4, the cheapest settings within the accuracy rule
+# for disks (BENCHMARKS.md, "Run time against error by ensembles": 1.666e-4 against 5e-5 moves
+# S2's residual q/p by +0.016 +- 0.013 and a by +0.008 +- 0.014 at 400 grains, and at full size
+# a stretch of its shear is as far from a tight solve at 1.666e-4 as at 5e-5, for a ninth of
+# the sweeps, "S2 at 1.666e-4"). S1 needs 5e-5 (configs/pentagons.yaml); a disk step at 5e-5
+# takes about 950 sweeps at full size where a pentagon step takes 124, and at 400 grains 25 %
+# of its steps stop at the 2000-sweep cap.
+solver: {dt: 1.0e-3, tolerance: 1.666e-4, max_iterations: 2000, theta: 0.5, gap_recovery_time: 0.05, gap_recovery_slop: 1.0e-4}
 stages:
   - name: compaction
     kind: isotropic

@@ -97,8 +97,12 @@ def main() -> None:
         sys.exit(f"record {a.record} is not in a biaxial stage ({info})")
     simulate.step(model, copy.deepcopy(data))  # compile, caches warm
     d_mean = float(2.0 * model.body_radius.mean())
-    caps = {s: a.reference_cap if k == 0 else a.cap for k, s in enumerate(a.settings)}
     config = record_config(a.config)
+    # the cap a setting's solve stops at ("configs" keeps the config's own, whatever its place)
+    caps = {s: a.reference_cap if k == 0 else a.cap for k, s in enumerate(a.settings)}
+    caps.update(
+        {s: config.solver.max_iterations for s in a.settings if s.partition("^")[0] == "configs"}
+    )
     runs = {}
     for s in a.settings:
         name, _, alpha = s.partition("^")
