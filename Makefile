@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint test-pythons quick shape-study front scatter reproduce reproduce-pentagons reproduce-disks bench bench-accuracy bench-compaction bench-skip bench-threads stress stress-io clean
+.PHONY: install demo test lint test-pythons quick shape-study front front2000 scatter reproduce reproduce-pentagons reproduce-disks bench bench-accuracy bench-compaction bench-skip bench-threads stress stress-io clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -92,6 +92,16 @@ front: $(STAMP)
 	$(BIN)/cdsim sweep configs/sweeps/front-disks-more.yaml --analyze --eq-from 0.2
 	$(BIN)/python -m scripts.study.front runs/sweeps/front-pentagons+runs/sweeps/front-pentagons-more \
 		runs/sweeps/front-disks+runs/sweeps/front-disks-more --figure docs/images/front.png
+
+## make front2000: the front at 2000 grains (S1): twins of one 2000-pentagon packing at the
+## configs' solve and at the tighter reference (BENCHMARKS.md, "The front at 2000 grains");
+## about 40 and 100 minutes of one core per twin; resumable: run it again to continue
+front2000: $(STAMP)
+	$(BIN)/cdsim sweep configs/sweeps/front2000-compaction-pentagons.yaml --workers 1
+	for s in configs tight; do $(BIN)/cdsim sweep configs/sweeps/front2000-pentagons-$$s.yaml \
+		--workers 1 --analyze --eq-from 0.2 || exit 1; done
+	$(BIN)/python -m scripts.study.scatter runs/sweeps/front2000-pentagons-configs \
+		runs/sweeps/front2000-pentagons-tight --markdown --members-out docs/data/front2000/members.csv
 
 ## make scatter: why twins of one packing scatter, one engine choice switched per setting
 ## (BENCHMARKS.md, "Why twins scatter"); resumable: run it again to continue
