@@ -1,5 +1,6 @@
 """scripts/lab/methods.py: every laboratory method solves small step problems (natural-map
-residual to 1e-8), from the engine's warm start, and counts its work as documented."""
+residual to 1e-8), from the engine's warm start, and counts its work as documented; and
+scripts/lab/admm.py's ADMM and its dual-cone projection."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from scenes import piston_box
 
 from cdsim.engine import simulate
 from cdsim.engine.solver.problem import natural_map_residual, step_problem
-from scripts.lab import methods
+from scripts.lab import admm, methods
 from scripts.stress.scenes import pentagon_jam
 
 
@@ -147,3 +148,40 @@ def test_nlgs_coarse_descent_and_solution(problem, lm):
         P.sweep(x)
     u, v = P.W @ r + P.q, P.W @ x + P.q
     assert u == pytest.approx(v, abs=1e-6 * np.abs(P.q).max())
+
+
+def test_dual_cone_projection():
+    """scripts/lab/admm.py: z = proj_C*(y) is in C* = {z_n >= mu |z_t|}, y - z is in -C and
+    orthogonal to z (Moreau's decomposition), and a point of C* is its own projection."""
+    rng = np.random.default_rng(3)
+    y = rng.normal(size=(2, 500))
+    mu = rng.uniform(0.0, 1.0, 500)
+    mu[:50] = 0.0
+    zn, zt = admm.project_dual_cone(y[0], y[1], mu)
+    assert np.all(zn >= mu * np.abs(zt) - 1e-12)
+    dn, dt = zn - y[0], zt - y[1]  # -(y - z), in C
+    assert np.all(np.abs(dt) <= mu * dn + 1e-12)
+    np.testing.assert_allclose(zn * dn + zt * dt, 0.0, atol=1e-12)
+    zn2, zt2 = admm.project_dual_cone(zn, zt, mu)
+    np.testing.assert_allclose(zn2, zn, atol=1e-12)
+    np.testing.assert_allclose(zt2, zt, atol=1e-12)
+
+
+def test_admm_solves_a_small_problem(problem, lm):
+    """scripts/lab/admm.py: ADMM in the velocities reaches the natural-map residual 1e-6 from
+    the engine's warm start, in the cones."""
+    P = lm.Problem(problem)
+    start = P.residual(problem.r0)
+    gen = admm.admm(P, problem.r0, beta=10.0)
+    res = np.inf
+    for _ in range(5000):
+        _, r = next(gen)
+        res = P.residual(r)
+        if res < 1e-6:
+            break
+    assert res < 1e-6 < start, f"{res:.2e} (warm start {start:.2e})"
+    ref, _ = natural_map_residual(problem.W, problem.q, problem.mu, r)
+    assert ref == pytest.approx(res, rel=1e-9)
+    rn, rt = r[0::2], r[1::2]
+    tol = 1e-9 * np.abs(rn).max()
+    assert np.all(rn >= -tol) and np.all(np.abs(rt) <= problem.mu * rn + tol)
