@@ -52,7 +52,6 @@ import scipy.sparse.linalg as spl
 
 from cdsim.engine.solver.problem import project_cone
 from scripts.lab import methods as lm
-from scripts.lab.export_problem import read_problem
 
 
 def project_dual_cone(zn: np.ndarray, zt: np.ndarray, mu: np.ndarray) -> tuple:
@@ -165,7 +164,7 @@ def cost_floor(P: lm.Problem, beta: float = 1.0, repeats: int = 10) -> tuple[flo
 
 
 def main() -> None:
-    from scripts.lab.indeterminacy import reference
+    from scripts.lab.indeterminacy import referenced_problems
     from scripts.lab.solve import force_errors
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -178,10 +177,7 @@ def main() -> None:
         " factorisation (engine sweeps) | an iteration (engine sweeps) |"
     )
     print("|---|---|---|---|---|---|---|---|---|")
-    for path in a.problems:
-        p, engine, _ = read_problem(path)
-        P = lm.Problem(p)
-        r_ref = reference(P, p.r0, a.ref_work)
+    for path, p, engine, P, r_ref in referenced_problems(a.problems, a.ref_work):
         t_sweep = p.n_c * POINT_UPDATE_S
         tf, ts = cost_floor(P)
         name = Path(path).stem

@@ -167,6 +167,15 @@ def reference(P: lm.Problem, r0: np.ndarray, work: float) -> np.ndarray:
     return r.copy()
 
 
+def referenced_problems(paths: list[str], work: float):
+    """(path, problem, engine solve, lab Problem, reference impulses) of each exported
+    problem, the reference :func:`reference`'s from the warm start."""
+    for path in paths:
+        p, engine, _ = read_problem(path)
+        P = lm.Problem(p)
+        yield path, p, engine, P, reference(P, p.r0, work)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("problems", nargs="+")
@@ -178,10 +187,7 @@ def main() -> None:
         "| sigma_yy range / p | q/p: reference [min, max] | engine | warm start |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for path in a.problems:
-        p, engine, _ = read_problem(path)
-        P = lm.Problem(p)
-        r_ref = reference(P, p.r0, a.ref_work)
+    for path, p, engine, P, r_ref in referenced_problems(a.problems, a.ref_work):
         out = stress_range(p, r_ref)
         pr = 0.5 * (out["sxx"] + out["syy"])
         qp_ref = p.wall_q_over_p(r_ref)
