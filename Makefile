@@ -93,15 +93,17 @@ front: $(STAMP)
 	$(BIN)/python -m scripts.study.front runs/sweeps/front-pentagons+runs/sweeps/front-pentagons-more \
 		runs/sweeps/front-disks+runs/sweeps/front-disks-more --figure docs/images/front.png
 
-## make front2000: the front at 2000 grains (S1): twins of one 2000-pentagon packing at the
+## make front2000: the front at 2000 grains: twins of one 2000-grain packing per shape at the
 ## configs' solve and at the tighter reference (BENCHMARKS.md, "The front at 2000 grains");
-## about 40 and 100 minutes of one core per twin; resumable: run it again to continue
+## S1 about 30 and 80 CPU minutes a twin; resumable: run it again to continue
 front2000: $(STAMP)
-	$(BIN)/cdsim sweep configs/sweeps/front2000-compaction-pentagons.yaml --workers 1
-	for s in configs tight; do $(BIN)/cdsim sweep configs/sweeps/front2000-pentagons-$$s.yaml \
-		--workers 1 --analyze --eq-from 0.2 || exit 1; done
+	for s in pentagons disks; do \
+		$(BIN)/cdsim sweep configs/sweeps/front2000-compaction-$$s.yaml --workers 1 || exit 1; \
+		for v in configs tight; do $(BIN)/cdsim sweep configs/sweeps/front2000-$$s-$$v.yaml \
+			--workers 1 --analyze --eq-from 0.2 || exit 1; done; done
 	$(BIN)/python -m scripts.study.scatter runs/sweeps/front2000-pentagons-configs \
-		runs/sweeps/front2000-pentagons-tight --markdown --members-out docs/data/front2000/members.csv
+		runs/sweeps/front2000-pentagons-tight runs/sweeps/front2000-disks-configs \
+		runs/sweeps/front2000-disks-tight --markdown --members-out docs/data/front2000/members.csv
 
 ## make scatter: why twins of one packing scatter, one engine choice switched per setting
 ## (BENCHMARKS.md, "Why twins scatter"); resumable: run it again to continue
