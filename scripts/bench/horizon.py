@@ -32,8 +32,9 @@ import numpy as np
 
 from cdsim.config import load_config
 from cdsim.engine import simulate, solver
+from cdsim.engine.model import with_solver
 from cdsim.protocol.stages import set_box_forces
-from scripts.bench.methods import setting_model, walls_q_over_p
+from scripts.bench.methods import setting_config, walls_q_over_p
 from scripts.lab.export_problem import add_record_arguments, record_config, record_step
 
 
@@ -98,16 +99,13 @@ def main() -> None:
     simulate.step(model, copy.deepcopy(data))  # compile, caches warm
     d_mean = float(2.0 * model.body_radius.mean())
     config = record_config(a.config)
-    # the cap a setting's solve stops at ("configs" keeps the config's own, whatever its place)
-    caps = {s: a.reference_cap if k == 0 else a.cap for k, s in enumerate(a.settings)}
-    caps.update(
-        {s: config.solver.max_iterations for s in a.settings if s.partition("^")[0] == "configs"}
-    )
-    runs = {}
-    for s in a.settings:
+    runs, caps = {}, {}
+    for k, s in enumerate(a.settings):
         name, _, alpha = s.partition("^")
-        m = setting_model(config, model, name, caps[s])
-        runs[s] = stretch(m, data, a.steps, sigma0, float(alpha or 0.0))
+        solver_spec = setting_config(config, name, a.reference_cap if k == 0 else a.cap).solver
+        caps[s] = solver_spec.max_iterations  # the cap its solve stops at (configs: its own)
+        runs[s] = stretch(with_solver(model, solver_spec), data, a.steps, sigma0,
+                          float(alpha or 0.0))  # fmt: skip
     ref = runs[a.settings[0]]
     print(f"record {a.record} (step {info.get('step')}): {a.steps} steps; reference "
           f"{a.settings[0]}")  # fmt: skip

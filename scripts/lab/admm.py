@@ -62,6 +62,19 @@ def project_dual_cone(zn: np.ndarray, zt: np.ndarray, mu: np.ndarray) -> tuple:
     return zn + pn, zt + pt
 
 
+def _project_dual(v: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """:func:`project_dual_cone` of the interleaved (n, t) vector v (2 n_c,)."""
+    out = np.empty_like(v)
+    out[0::2], out[1::2] = project_dual_cone(v[0::2], v[1::2], mu)
+    return out
+
+
+def penalty_matrix(P: lm.Problem, beta: float) -> tuple[np.ndarray, sp.csc_matrix]:
+    """(P's diagonal per row, M + H P H^T in CSC) for the penalties beta / W_nn,k."""
+    pk = np.repeat(beta / P.wnn, 2)
+    return pk, sp.csc_matrix(sp.diags(1.0 / P.inv_mass) + P.H @ sp.diags(pk) @ P.H.T)
+
+
 def sweep_seconds(P: lm.Problem, r0: np.ndarray, sweeps: int = 20) -> float:
     """Median seconds of one lab NLGS sweep on P from r0 (after a compiling sweep)."""
     r = r0.copy()
@@ -84,27 +97,22 @@ def admm(P: lm.Problem, r0: np.ndarray, beta: float = 1.0, alpha: float = 1.6,
     t0 = time.perf_counter()
     n = P.n_c
     mu = P.mu
-    H = sp.csr_matrix(P.H)
+    H = P.H
     HT = sp.csr_matrix(H.T)
-    m = 1.0 / P.inv_mass
-    wnn = P.wnn
     q = P.q
 
     def factor(b: float):
-        pk = np.repeat(b / wnn, 2)
-        K = sp.diags(m) + H @ sp.diags(pk) @ HT
-        return pk, spl.splu(sp.csc_matrix(K), permc_spec="COLAMD")
+        pk, K = penalty_matrix(P, b)
+        return pk, spl.splu(K, permc_spec="COLAMD")
 
     pk, lu = factor(beta)
     n_factor = 1
     # warm start: w from r0, z the velocities of r0 with their shift, on the dual cones
     w = -r0 / pk
-    u = lm_velocity(P, r0)
+    u = P.W @ r0 + q
     s = np.zeros(2 * n)
     s[0::2] = mu * np.abs(u[1::2])
-    zn, zt = project_dual_cone(u[0::2] + s[0::2], u[1::2], mu)
-    z = np.empty(2 * n)
-    z[0::2], z[1::2] = zn, zt
+    z = _project_dual(u + s, mu)
     it = 0
     while True:
         it += 1
@@ -113,9 +121,7 @@ def admm(P: lm.Problem, r0: np.ndarray, beta: float = 1.0, alpha: float = 1.6,
         y = alpha * hx + (1.0 - alpha) * (z - q - s)
         v = y + q + s + w
         z_prev = z
-        zn, zt = project_dual_cone(v[0::2], v[1::2], mu)
-        z = np.empty(2 * n)
-        z[0::2], z[1::2] = zn, zt
+        z = _project_dual(v, mu)
         w = w + y + q + s - z
         # the shift from the velocities u~ = H^T x + q (the tangential ones)
         s = np.zeros(2 * n)
@@ -138,19 +144,13 @@ def admm(P: lm.Problem, r0: np.ndarray, beta: float = 1.0, alpha: float = 1.6,
         yield (time.perf_counter() - t0) / t_sweep, r
 
 
-def lm_velocity(P: lm.Problem, r: np.ndarray) -> np.ndarray:
-    """u~ = W r + q."""
-    return P.W @ r + P.q
-
-
 POINT_UPDATE_S = 15e-9  # s per NLGS point update of the engine (BENCHMARKS.md)
 CHECKS = (20, 50, 100, 200, 500, 1000)
 
 
 def cost_floor(P: lm.Problem, beta: float = 1.0, repeats: int = 10) -> tuple[float, float]:
     """(factorisation s, one iteration's solve s): median over ``repeats``."""
-    H = sp.csr_matrix(P.H)
-    K = sp.csc_matrix(sp.diags(1.0 / P.inv_mass) + H @ sp.diags(np.repeat(beta / P.wnn, 2)) @ H.T)
+    _, K = penalty_matrix(P, beta)
     tf, ts = [], []
     b = np.ones(K.shape[0])
     for _ in range(repeats):

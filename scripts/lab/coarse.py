@@ -67,12 +67,9 @@ def reference(path: str, P: lm.Problem, p, ref_sweeps: int, cache: Path) -> np.n
     r = p.r0.copy()
     for _ in range(ref_sweeps):
         P.sweep(r)
-    gen = lm.nncg(P, p.r0, omega=1.3)
-    work = 0.0
-    while work < ref_sweeps:
-        work, x = next(gen)
+    x = lm.tight_solve(P, p.r0, ref_sweeps)
     if P.residual(x) < P.residual(r):
-        r = x.copy()
+        r = x
     cache.mkdir(parents=True, exist_ok=True)
     np.save(f, r)
     return r

@@ -50,18 +50,14 @@ def trace(p, P: lm.Problem, sweeps: int) -> None:
 
 
 def velocity(p, P: lm.Problem, sweeps: int, ref_work: float) -> None:
-    gen = lm.nncg(P, p.r0, omega=1.3)
-    work = 0.0
-    while work < ref_work:
-        work, x = next(gen)
-    ref = x.copy()
+    ref = lm.tight_solve(P, p.r0, ref_work)
     r = p.r0.copy()
     for _ in range(sweeps):
         P.sweep(r)
     nb = p.H.shape[0] // 3
     dv = p.inv_mass * (p.H @ (r - ref))
     speed = np.hypot(dv[0 : 3 * nb : 3], dv[1 : 3 * nb : 3])
-    print(f"reference (NNCG(1.3), work {work:.0f}): natural map {P.residual(ref):.3e}; NLGS "
+    print(f"reference (NNCG(1.3), work {ref_work:.0f}): natural map {P.residual(ref):.3e}; NLGS "
           f"after {sweeps}: {P.residual(r):.3e}")  # fmt: skip
     print(f"body velocity error: rms {np.sqrt(np.mean(speed**2)):.3e} m/s, max {speed.max():.3e}"
           f" m/s; force-driven walls' velocity error {dv[3 * nb :]} m/s")  # fmt: skip

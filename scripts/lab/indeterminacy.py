@@ -36,6 +36,8 @@ from cdsim.engine.solver.problem import POINT_WALL
 from scripts.lab import methods as lm
 from scripts.lab.export_problem import read_problem
 
+STICK_TOL = 1e-9  # a point is sliding when |r_t| >= mu r_n (1 - STICK_TOL)
+
 
 def stress_rows(p) -> tuple[np.ndarray, np.ndarray]:
     """(a_xx, a_yy) with sigma_xx = a_xx . r and sigma_yy = a_yy . r, the box walls' stresses
@@ -56,14 +58,6 @@ def stress_rows(p) -> tuple[np.ndarray, np.ndarray]:
     return a_xx, a_yy
 
 
-def statuses(r: np.ndarray, mu: np.ndarray, slide_tol: float = 1e-9) -> np.ndarray:
-    """Per point 0 open (r = 0), 1 stick (inside the cone), 2 slide (on its edge)."""
-    rn, rt = r[0::2], r[1::2]
-    closed = rn > 0.0
-    slide = closed & (mu > 0.0) & (np.abs(rt) >= mu * rn * (1.0 - slide_tol))
-    return np.where(closed, np.where(slide, 2, 1), 0).astype(np.int8)
-
-
 def solution_set(p, r: np.ndarray):
     """The impulses with r's velocities and statuses, as a linear program in reduced
     variables y, r' = T y: a sticking point with friction keeps (r_n, r_t) with
@@ -73,7 +67,7 @@ def solution_set(p, r: np.ndarray):
     exactly on its statuses first, so that r itself is in the set)."""
     n = p.n_c
     mu = p.mu
-    st = statuses(r, mu)
+    st = lm.point_status(r, mu, STICK_TOL)
     r = r.copy()
     k = np.flatnonzero(st == 2)
     r[2 * k + 1] = np.sign(r[2 * k + 1]) * mu[k] * r[2 * k]
@@ -129,16 +123,16 @@ def stress_range(p, r: np.ndarray) -> dict:
     scale = float(np.max(r[0::2]))  # impulses in units of the largest, for the LP's tolerances
     r = r / scale
     T, A_eq, b_eq, A_ub, b_ub, bounds, st = solution_set(p, r)
-    out = {"sxx": scale * float(a_xx @ r), "syy": scale * float(a_yy @ r),
+    out = {"sxx": scale * float(a_xx @ r), "syy": scale * float(a_yy @ r), "status": st,
            "open": int((st == 0).sum()), "stick": int((st == 1).sum()),
-           "slide": int((st == 2).sum()),
-           "unknowns": int(2 * ((st == 1) & (p.mu > 0)).sum() + ((st == 1) & (p.mu == 0)).sum()
-                           + (st == 2).sum()), "dofs": int(p.H.shape[0])}  # fmt: skip
+           "slide": int((st == 2).sum()), "unknowns": T.shape[1],
+           "dofs": int(p.H.shape[0])}  # fmt: skip
     for name, a in (("sxx", a_xx), ("syy", a_yy)):
         for sense, c in (("min", T.T @ a), ("max", -(T.T @ a))):
-            for method in ("highs-ds", "highs-ipm"):  # the simplex first, HiGHS's IPM
+            # the simplex, then HiGHS's interior-point method where the simplex fails
+            for method in ("highs-ds", "highs-ipm"):
                 res = linprog(c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds,
-                              method=method)  # fmt: skip  # if it stalls on the scaling
+                              method=method)  # fmt: skip
                 if res.status in (0, 3):  # solved, or unbounded
                     break
             if res.status == 3:  # a self-stress that grows without bound
@@ -158,22 +152,14 @@ def stress_range(p, r: np.ndarray) -> dict:
     return out
 
 
-def reference(P: lm.Problem, r0: np.ndarray, work: float) -> np.ndarray:
-    """NNCG over omega = 1.3 sweeps for `work` sweep-equivalents from r0."""
-    gen = lm.nncg(P, r0, omega=1.3)
-    w, r = 0.0, r0
-    while w < work:
-        w, r = next(gen)
-    return r.copy()
-
-
 def referenced_problems(paths: list[str], work: float):
     """(path, problem, engine solve, lab Problem, reference impulses) of each exported
-    problem, the reference :func:`reference`'s from the warm start."""
+    problem, the reference the laboratory's tight solve from the warm start
+    (scripts.lab.methods.tight_solve: NNCG over omega 1.3, `work` sweep-equivalents)."""
     for path in paths:
         p, engine, _ = read_problem(path)
         P = lm.Problem(p)
-        yield path, p, engine, P, reference(P, p.r0, work)
+        yield path, p, engine, P, lm.tight_solve(P, p.r0, work)
 
 
 def main() -> None:
@@ -191,7 +177,7 @@ def main() -> None:
         out = stress_range(p, r_ref)
         pr = 0.5 * (out["sxx"] + out["syy"])
         qp_ref = p.wall_q_over_p(r_ref)
-        un = (P.W @ r_ref + P.q)[0::2][statuses(r_ref, p.mu) == 0]
+        un = (P.W @ r_ref + P.q)[0::2][out["status"] == 0]
         u10, u90 = np.quantile(un, [0.1, 0.9]) if un.size else (np.nan, np.nan)
         print(f"| {Path(path).stem} | {p.n_c} | {out['open']} / {out['stick']} / {out['slide']} "
               f"| {out['unknowns']} / {out['dofs']} | {u10:.2g}-{u90:.2g} "

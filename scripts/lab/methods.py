@@ -352,6 +352,26 @@ def nncg(P: Problem, r0: np.ndarray, omega: float = 1.0, symmetric: bool = False
         yield work, x
 
 
+def tight_solve(P: Problem, r0: np.ndarray, work: float, omega: float = 1.3) -> np.ndarray:
+    """NNCG over omega sweeps from r0 for `work` sweep-equivalents (the laboratory's tight
+    solve of a problem); a copy of its last iterate."""
+    gen = nncg(P, r0, omega=omega)
+    w, r = 0.0, r0
+    while w < work:
+        w, r = next(gen)
+    return r.copy()
+
+
+def point_status(r: np.ndarray, mu: np.ndarray, stick_tol: float = 1e-10) -> np.ndarray:
+    """Per point of impulses r (2 n_c,): 0 open (r_n <= 0), 2 sliding (mu > 0 and
+    |r_t| >= mu r_n (1 - stick_tol): on the cone's edge), 1 sticking (inside the cone, or
+    closed and frictionless); int8 (n_c,)."""
+    rn, rt = r[0::2], r[1::2]
+    closed = rn > 0.0
+    slide = closed & (mu > 0.0) & (np.abs(rt) >= mu * rn * (1.0 - stick_tol))
+    return np.where(closed, np.where(slide, 2, 1), 0).astype(np.int8)
+
+
 def _active_set_system(P: Problem, r: np.ndarray, stick_tol: float = 1e-10):
     """(A, C, rows, counts) of the linear problem on the active set of r.
 
@@ -359,12 +379,10 @@ def _active_set_system(P: Problem, r: np.ndarray, stick_tol: float = 1e-10):
     (dr_n, dr_t); a sliding point's dr_n with dr_t = s mu dr_n; rows: the rows of W
     whose u~ the linear problem zeroes (stick: both, slide: the normal).
     """
-    rn, rt = r[0::2], r[1::2]
-    open_ = rn <= 0.0
-    slide = ~open_ & (np.abs(rt) >= P.mu * rn * (1.0 - stick_tol)) & (P.mu > 0.0)
-    stick = ~open_ & ~slide
-    k_stick = np.flatnonzero(stick)
-    k_slide = np.flatnonzero(slide)
+    rt = r[1::2]
+    status = point_status(r, P.mu, stick_tol)
+    k_stick = np.flatnonzero(status == 1)
+    k_slide = np.flatnonzero(status == 2)
     ms = k_stick.size
     cols_r = np.concatenate([2 * k_stick, 2 * k_stick + 1, 2 * k_slide, 2 * k_slide + 1])
     cols_c = np.concatenate([np.arange(ms), ms + np.arange(ms), 2 * ms + np.arange(k_slide.size),
@@ -375,7 +393,7 @@ def _active_set_system(P: Problem, r: np.ndarray, stick_tol: float = 1e-10):
     C = sp.csr_matrix((vals, (cols_r, cols_c)), shape=(2 * P.n_c, m))
     rows = np.concatenate([2 * k_stick, 2 * k_stick + 1, 2 * k_slide])
     A = (P.W[rows] @ C).tocsr()
-    return A, C, rows, (int(open_.sum()), ms, int(k_slide.size))
+    return A, C, rows, (int((status == 0).sum()), ms, int(k_slide.size))
 
 
 def pgs_sm(P: Problem, r0: np.ndarray, pgs_sweeps: int = 10, krylov_iterations: int = 50,
@@ -586,10 +604,9 @@ def coarse_space(P: Problem, r: np.ndarray, grid: tuple[int, int] = (1, 1),
     point). Empty columns are dropped. status (n_c,): 0 open, 1 stick, 2 slide.
     """
     rn, rt = r[0::2], r[1::2]
-    closed = rn > 0.0
-    slide = closed & (P.mu > 0.0) & (np.abs(rt) >= P.mu * rn * (1.0 - stick_tol))
-    status = np.where(closed, np.where(slide, 2, 1), 0).astype(np.int8)
-    k = np.flatnonzero(closed)
+    status = point_status(r, P.mu, stick_tol)
+    slide = status == 2
+    k = np.flatnonzero(status > 0)
     gx, gy = grid
     if P.px is None or (gx == 1 and gy == 1):
         node = np.zeros((k.size, 1), np.int64)

@@ -89,14 +89,11 @@ def lab(path: str, methods: list[str], max_work: float, floor: float, ref_sweeps
         P.sweep(r_ref)
     t_ref = time.perf_counter() - t0
     res_nlgs = P.residual(r_ref)
-    gen = lm.nncg(P, p.r0, omega=1.3)
-    work = 0.0
-    while work < ref_sweeps:
-        work, r_cg = next(gen)
+    r_cg = lm.tight_solve(P, p.r0, ref_sweeps)
     res_cg = P.residual(r_cg)
     ref_method = "nlgs"
     if res_cg < res_nlgs:
-        r_ref, ref_method = r_cg.copy(), "nncg-relax1.3"
+        r_ref, ref_method = r_cg, "nncg-relax1.3"
     res_ref = min(res_nlgs, res_cg)
     ef, eqp = force_errors(p, engine["r"], r_ref)
     ctx = {"file": path, "engine_force_error": ef, "engine_qp_error": eqp, "n_c": p.n_c,
