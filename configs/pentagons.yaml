@@ -31,7 +31,9 @@ sample:
 # pentagons (BENCHMARKS.md, "Run time against error by ensembles"; 1.666e-4 lowers S1's
 # residual q/p by 0.020 and its fabric anisotropy by 0.028; the disks' configs take 1.666e-4,
 # which moves S2 by less than the rule's bounds); at the 2000-sweep cap 14-21 % of the shear's
-# steps stop unconverged (BENCHMARKS.md, "Small variants"), and the run says so.
+# steps stop unconverged (BENCHMARKS.md, "Small variants"), and the run says so. At 2000
+# grains it stays within the rule's bounds of NNCG to 2e-5 at 0.30 of its CPU (BENCHMARKS.md,
+# "The front at 2000 grains").
 solver: {dt: 1.0e-3, tolerance: 5.0e-5, max_iterations: 2000, theta: 0.5, gap_recovery_time: 0.05, gap_recovery_slop: 1.0e-4}
 stages:
   - name: compaction

@@ -28,6 +28,10 @@ record every step (no perturbation) and prints the step-to-step sd and autocorre
 the internal and wall q/p: white step-to-step noise is in the measure (one step's impulses),
 correlated fluctuations are in the packing.
 
+``--against A:B`` (sweep names, repeatable) prints A's means minus B's per measure, with the
+standard errors added in quadrature and the difference in standard errors; when B has one
+twin, its standard error is taken from A's scatter (A's sd over sqrt(1)).
+
     python -m scripts.study.scatter runs/sweeps/scatter-pentagons \
         runs/sweeps/scatter-pentagons-more --eq-from 0.2 --markdown
     python -m scripts.study.scatter --members-in docs/data/scatter/members.csv --markdown
@@ -149,6 +153,20 @@ def table(df: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
+def difference(a: pd.DataFrame, b: pd.DataFrame) -> pd.DataFrame:
+    """Members ``a`` minus members ``b`` per measure: mean difference, its standard error
+    (the two SEs in quadrature; a one-twin ``b`` borrows ``a``'s sd) and their ratio."""
+    rows = []
+    for m in ("q_over_p", "a", "an", "at"):
+        va, vb = a[m].to_numpy(float), b[m].to_numpy(float)
+        sa = float(np.std(va, ddof=1)) if va.size > 1 else math.nan
+        sb = float(np.std(vb, ddof=1)) if vb.size > 1 else sa
+        d = float(va.mean() - vb.mean())
+        se = math.hypot(sa / math.sqrt(va.size), sb / math.sqrt(vb.size))
+        rows.append({"measure": m, "difference": d, "se": se, "in_se": d / se})
+    return pd.DataFrame(rows)
+
+
 def _label(setting: str) -> str:
     values = json.loads(setting)
     return ", ".join(f"{k.split('.')[-1]} {v}" for k, v in values.items())
@@ -230,6 +248,8 @@ def main() -> None:
     ap.add_argument("--members-out", type=Path, help="write the member table (CSV) here")
     ap.add_argument("--members-in", type=Path,
                     help="read a member table written by --members-out")  # fmt: skip
+    ap.add_argument("--against", action="append", default=[], metavar="A:B",
+                    help="print sweep A's means minus sweep B's (sweep names)")  # fmt: skip
     a = ap.parse_args()
     if a.members_in:
         df = pd.read_csv(a.members_in)
@@ -250,6 +270,13 @@ def main() -> None:
         else:
             with pd.option_context("display.width", 250, "display.max_columns", 50):
                 print(t.to_string(index=False, float_format=lambda v: f"{v:.4f}"))
+    for pair in a.against:
+        na, _, nb = pair.partition(":")
+        if not nb or not {na, nb} <= set(df["sweep"]):
+            raise SystemExit(f"--against {pair}: want A:B, two of {sorted(set(df['sweep']))}")
+        d = difference(df[df["sweep"] == na], df[df["sweep"] == nb])
+        print(f"\n{na} - {nb}\n")
+        print(d.to_string(index=False, float_format=lambda v: f"{v:+.4f}"))
 
 
 if __name__ == "__main__":
