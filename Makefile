@@ -95,7 +95,8 @@ front: $(STAMP)
 
 ## make front2000: the front at 2000 grains: twins of one 2000-grain packing per shape at the
 ## configs' solve and at the tighter reference (BENCHMARKS.md, "The front at 2000 grains");
-## S1 about 30 (configs) and 96 (reference) CPU minutes a twin; resumable: run it again
+## CPU minutes a twin: S1 about 30 (configs) and 96 (reference), S2 about 4 and 78;
+## resumable: run it again
 front2000: $(STAMP)
 	for s in pentagons disks; do \
 		$(BIN)/cdsim sweep configs/sweeps/front2000-compaction-$$s.yaml --workers 1 || exit 1; \

@@ -69,6 +69,13 @@ def _project_dual(v: np.ndarray, mu: np.ndarray) -> np.ndarray:
     return out
 
 
+def _shift(u: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """The De Saxce shift (mu |u_t|, 0) per point of the interleaved velocities u (2 n_c,)."""
+    s = np.zeros_like(u)
+    s[0::2] = mu * np.abs(u[1::2])
+    return s
+
+
 def penalty_matrix(P: lm.Problem, beta: float) -> tuple[np.ndarray, sp.csc_matrix]:
     """(P's diagonal per row, M + H P H^T in CSC) for the penalties beta / W_nn,k."""
     pk = np.repeat(beta / P.wnn, 2)
@@ -95,7 +102,6 @@ def admm(P: lm.Problem, r0: np.ndarray, beta: float = 1.0, alpha: float = 1.6,
         raise ValueError("admm needs the problem's H and M^-1 (scripts.lab.export_problem)")
     t_sweep = sweep_seconds(P, r0)
     t0 = time.perf_counter()
-    n = P.n_c
     mu = P.mu
     H = P.H
     HT = sp.csr_matrix(H.T)
@@ -110,8 +116,7 @@ def admm(P: lm.Problem, r0: np.ndarray, beta: float = 1.0, alpha: float = 1.6,
     # warm start: w from r0, z the velocities of r0 with their shift, on the dual cones
     w = -r0 / pk
     u = P.W @ r0 + q
-    s = np.zeros(2 * n)
-    s[0::2] = mu * np.abs(u[1::2])
+    s = _shift(u, mu)
     z = _project_dual(u + s, mu)
     it = 0
     while True:
@@ -123,9 +128,7 @@ def admm(P: lm.Problem, r0: np.ndarray, beta: float = 1.0, alpha: float = 1.6,
         z_prev = z
         z = _project_dual(v, mu)
         w = w + y + q + s - z
-        # the shift from the velocities u~ = H^T x + q (the tangential ones)
-        s = np.zeros(2 * n)
-        s[0::2] = mu * np.abs(hx[1::2] + q[1::2])
+        s = _shift(hx + q, mu)  # from the velocities u~ = H^T x + q
         if adapt_every and it % adapt_every == 0 and n_factor < max_factor:
             prim = np.linalg.norm(pk * (hx + q + s - z))  # in impulse units
             dual = np.linalg.norm(pk * (z - z_prev))

@@ -26,6 +26,7 @@ start, within that range.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -152,7 +153,7 @@ def stress_range(p, r: np.ndarray) -> dict:
     return out
 
 
-def referenced_problems(paths: list[str], work: float):
+def referenced_problems(paths: list[str], work: float) -> Iterator[tuple]:
     """(path, problem, engine solve, lab Problem, reference impulses) of each exported
     problem, the reference the laboratory's tight solve from the warm start
     (scripts.lab.methods.tight_solve: NNCG over omega 1.3, `work` sweep-equivalents)."""
